@@ -119,22 +119,8 @@ def flight_events(streams: Streams) -> list[Event]:
     return events
 
 
-def _truth_state(streams: Streams, k: int, ins: NavState) -> NDArray:
-    """The SINS navigation error (INS - truth) at truth index ``k``, in state units (9,)."""
-    tr = streams.truth
-    e = np.empty(9)
-    e[0] = _wrap(ins.lon - tr.lon[k])
-    e[1] = ins.lat - tr.lat[k]
-    e[2] = ins.h - tr.h[k]
-    e[3:6] = ins.v_n - tr.v_n[k]
-    d = mat2euler(ins.c_nb) - tr.euler[k]
-    d[0] = _wrap(d[0])
-    e[6:9] = d
-    return e
-
-
-def _wrap(angle: float) -> float:
-    """An angle difference into [-pi, pi)."""
+def _wrap(angle):
+    """An angle difference (float or array) into [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -283,8 +269,101 @@ def _measurement(ins: NavState, w_ib: NDArray, lever: NDArray, layout: Layout):
     return pos, ins.v_n + ins.c_nb @ arm_rate, h, rm, rn_c
 
 
+#: filter epochs per call of the compiled loop (the progress bar advances between calls)
+KERNEL_CHUNK = 500
+
+
+@dataclass
+class _Records:
+    """What the loops record at every filter step s (S steps, n states).
+
+    x, sigma : (S, n); cov : (S, n, n) posterior; innov, innov_sigma : (S, 6), NaN without a
+    fix; nis : (S,); w, f : (S, 3) the step's mean corrected rate and specific force; lin, est :
+    (S, 9) [lat, lon, h, v_n, euler] of the SINS before feedback and of the output; phi,
+    prior : (S, n, n) when the transitions are kept, else (0, n, n)
+    """
+
+    x: NDArray
+    sigma: NDArray
+    cov: NDArray
+    innov: NDArray
+    innov_sigma: NDArray
+    nis: NDArray
+    w: NDArray
+    f: NDArray
+    lin: NDArray
+    est: NDArray
+    phi: NDArray
+    prior: NDArray
+
+    @classmethod
+    def empty(cls, s_len: int, n: int, keep_transition: bool) -> _Records:
+        s_phi = s_len if keep_transition else 0
+        return cls(
+            np.zeros((s_len, n)),
+            np.zeros((s_len, n)),
+            np.zeros((s_len, n, n)),
+            np.full((s_len, 6), np.nan),
+            np.full((s_len, 6), np.nan),
+            np.full(s_len, np.nan),
+            np.empty((s_len, 3)),
+            np.empty((s_len, 3)),
+            np.empty((s_len, 9)),
+            np.empty((s_len, 9)),
+            np.empty((s_phi, n, n)),
+            np.empty((s_phi, n, n)),
+        )
+
+
+@dataclass
+class _Setup:
+    """Everything both loops need, computed once: the epochs (GNSS indices ``epochs``, IMU
+    index of each epoch's end ``k_end`` and start ``k_start``, length ``dt`` s), which use a
+    fix (``gnss_used`` (G,) per fix: False inside an outage), and the noise models."""
+
+    init: _Init
+    epochs: NDArray
+    k_start: NDArray
+    k_end: NDArray
+    dt: NDArray
+    gnss_used: NDArray
+    qc: NDArray
+    q_states: NDArray
+    r_factor: float
+
+
+def _setup(streams: Streams, profile: Profile, config: FilterConfig) -> _Setup:
+    q_f, r_f, _ = config.factors()
+    imu, tr, g = streams.imu, streams.truth, streams.gnss
+    init = initialise(streams, profile, config)
+    # filter epochs: the GNSS times after navigation starts, as IMU-increment indices
+    k_of = np.rint((g.t - tr.t[0]) / float(np.median(imu.dt))).astype(int)
+    epochs = np.nonzero(k_of > init.k0)[0]
+    k_end = k_of[epochs]
+    k_start = np.r_[init.k0, k_end[:-1]].astype(int)
+    in_outage = np.zeros(len(g.t), bool)
+    for a, b in config.outages:
+        in_outage |= (g.t >= a) & (g.t < b)
+    qc, q_states = _process_noise(profile, config.layout, q_f)
+    return _Setup(
+        init,
+        epochs,
+        k_start,
+        k_end,
+        tr.t[k_end] - tr.t[k_start],
+        ~in_outage,
+        qc,
+        q_states,
+        r_f,
+    )
+
+
 def run_filter(
-    streams: Streams, profile: Profile, config: FilterConfig, progress=None
+    streams: Streams,
+    profile: Profile,
+    config: FilterConfig,
+    progress=None,
+    engine: str = "compiled",
 ) -> RunResult:
     """Replay the streams through the SINS and the Kalman filter.
 
@@ -294,138 +373,48 @@ def run_filter(
     profile : the filter's model of the sensors (normally the generating profile)
     config : filter variant, tuning, outages
     progress : optional callable ``advance(n)`` for a progress bar over filter steps
+    engine : "compiled" (:mod:`fusion.filter_kernel`) or "numpy" (the reference loop below;
+        the same steps in numpy, ~20x slower)
     """
     layout = config.layout
-    q_f, r_f, p0_f = config.factors()
-    imu, tr, g, baro = streams.imu, streams.truth, streams.gnss, streams.baro
-    init = initialise(streams, profile, config)
-    sins = Strapdown(init.state)
-    p = init.p0 * p0_f
-    qc, q_states = _process_noise(profile, layout, q_f)
-    # filter epochs: the GNSS times after navigation starts, as IMU-increment indices
-    k_of = np.rint((g.t - tr.t[0]) / float(np.median(imu.dt))).astype(int)
-    epochs = np.nonzero(k_of > init.k0)[0]
-    in_outage = np.zeros(len(g.t), bool)
-    for a, b in config.outages:
-        in_outage |= (g.t >= a) & (g.t < b)
-    s_len = len(epochs)
-    n_st, n_nav = layout.size, layout.navigation.stop
-    est = {
-        "lat": np.empty(s_len),
-        "lon": np.empty(s_len),
-        "h": np.empty(s_len),
-        "v_n": np.empty((s_len, 3)),
-        "euler": np.empty((s_len, 3)),
-    }
-    x_rec, truth_rec = np.zeros((s_len, n_st)), np.zeros((s_len, n_st))
-    sig_rec, cov_rec = np.zeros((s_len, n_st)), np.zeros((s_len, n_st, n_st))
-    innov, innov_sig = np.full((s_len, 6), np.nan), np.full((s_len, 6), np.nan)
-    nis_rec = np.full(s_len, np.nan)
-    w_rec, f_rec = np.empty((s_len, 3)), np.empty((s_len, 3))
-    lin_rec = {
-        "lat": np.empty(s_len),
-        "lon": np.empty(s_len),
-        "h": np.empty(s_len),
-        "v_n": np.empty((s_len, 3)),
-        "euler": np.empty((s_len, 3)),
-    }
-    if config.keep_transition:
-        phi_rec, prior_rec = np.empty((s_len, n_st, n_st)), np.empty((s_len, n_st, n_st))
-    truth_instr = (
-        np.concatenate(
-            [
-                [streams.metadata["errors"].get(f"{b}/{c}", np.nan) for c in BLOCKS[b].components]
-                for b in layout.instrument_blocks
-            ]
-        )
-        if "errors" in streams.metadata
-        else np.full(n_st - n_nav, np.nan)
-    )
-    acc = {name: np.zeros(len(BLOCKS[name].components)) for name in INSTRUMENT_33 + ("baro_bias",)}
-    x = np.zeros(n_st)
-    k_prev = init.k0
-    t_prev = float(tr.t[init.k0])
-    for s_i, j in enumerate(epochs):
-        k = int(k_of[j])
-        sl = slice(k_prev, k)
-        dt_blk = imu.dt[sl]
-        e_g = error_matrix(acc["gyro_scale"], acc["gyro_misalignment"])
-        e_a = error_matrix(acc["accel_scale"], acc["accel_misalignment"])
-        dth = (imu.dtheta[sl] - acc["gyro_bias"] * dt_blk[:, None]) @ np.linalg.inv(
-            np.eye(3) + e_g
-        ).T
-        dvl = (imu.dvel[sl] - acc["accel_bias"] * dt_blk[:, None]) @ np.linalg.inv(
-            np.eye(3) + e_a
-        ).T
-        sins.run(dth, dvl, dt_blk)
-        ins = sins.state
-        dt = float(tr.t[k] - t_prev)
-        w_mean, f_mean = dth.sum(0) / dt, dvl.sum(0) / dt
-        lin = Linearisation(ins.lat, ins.h, ins.v_n, mat2euler(ins.c_nb), w_mean, f_mean)
-        f_mat, g_mat = system_matrix_fast(lin, layout)
-        phi, q = discretise(f_mat, g_mat, qc, dt)
-        q[np.diag_indices(n_st)] += q_states * dt
-        x, p = predict(x, p, phi, q)
-        w_rec[s_i], f_rec[s_i] = w_mean, f_mean
-        lin_rec["lat"][s_i], lin_rec["lon"][s_i], lin_rec["h"][s_i] = ins.lat, ins.lon, ins.h
-        lin_rec["v_n"][s_i], lin_rec["euler"][s_i] = ins.v_n, lin.euler
-        if config.keep_transition:
-            phi_rec[s_i], prior_rec[s_i] = phi, p
-        if not in_outage[j]:
-            pos_a, vel_a, h_mat, rm, rn_c = _measurement(ins, w_mean, profile.lever_arm_b, layout)
-            z = np.empty(6)
-            z[0] = (pos_a[0] - g.lat[j]) * rm
-            z[1] = pos_a[2] - g.h[j]
-            z[2] = _wrap(pos_a[1] - g.lon[j]) * rn_c
-            z[3:6] = vel_a - g.v_n[j]
-            r = np.diag(np.concatenate([g.sigma_pos[j], g.sigma_vel[j]]) ** 2) * r_f
-            x, p, nu, s_cov = correct(x, p, z, h_mat, r)
-            innov[s_i], innov_sig[s_i] = nu, np.sqrt(np.diag(s_cov))
-            nis_rec[s_i] = nis(nu, s_cov)
-        if config.baro:
-            # baro = h + offset: z = h_INS - (baro - offset estimate) = dh - residual offset
-            h_b = np.zeros((1, n_st))
-            h_b[0, layout.pos("position", "h")] = 1.0
-            h_b[0, layout.pos("baro_bias", "h")] = -1.0
-            z_b = np.array([ins.h - (baro.h[j] - acc["baro_bias"][0])])
-            x, p, _, _ = correct(x, p, z_b, h_b, np.array([[baro.sigma[j] ** 2 * r_f]]))
-        truth_rec[s_i, :n_nav] = _truth_state(streams, k, ins)
-        x_rec[s_i] = x
-        if config.open_loop:
-            out = _corrected(ins, x, layout)
-        else:
-            out = _feedback(sins, x, layout)
-            for name in layout.instrument_blocks:
-                acc[name] += x[layout.index[name]]
-            x_rec[s_i, n_nav:] = np.concatenate([acc[b] for b in layout.instrument_blocks])
-            x = np.zeros(n_st)
-        truth_rec[s_i, n_nav:] = truth_instr
-        est["lat"][s_i], est["lon"][s_i], est["h"][s_i] = out.lat, out.lon, out.h
-        est["v_n"][s_i], est["euler"][s_i] = out.v_n, mat2euler(out.c_nb)
-        sig_rec[s_i] = np.sqrt(np.diag(p))
-        cov_rec[s_i] = p
-        k_prev, t_prev = k, float(tr.t[k])
-        if progress is not None and s_i % 100 == 0:
-            progress(min(100, s_len - s_i))
-    ks = k_of[epochs]
+    tr, g = streams.truth, streams.gnss
+    su = _setup(streams, profile, config)
+    s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
+    rec = _Records.empty(s_len, n_st, config.keep_transition)
+    p0 = su.init.p0 * config.factors()[2]
+    if engine == "compiled":
+        _loop_compiled(streams, profile, config, su, p0, rec, progress)
+    elif engine == "numpy":
+        _loop_numpy(streams, profile, config, su, p0, rec, progress)
+    else:
+        raise ValueError(f"unknown engine {engine!r}: use 'compiled' or 'numpy'")
+    ks = su.k_end
     t = tr.t[ks]
+    lin = NavSeries(
+        t, rec.lin[:, 0], rec.lin[:, 1], rec.lin[:, 2], rec.lin[:, 3:6], rec.lin[:, 6:9]
+    )
     truth = NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks])
-    estimate = NavSeries(t, est["lat"], est["lon"], est["h"], est["v_n"], est["euler"])
+    truth_rec = np.zeros((s_len, n_st))
+    truth_rec[:, :n_nav] = _sins_error(lin, truth)
+    truth_rec[:, n_nav:] = _truth_instruments(streams, layout)
+    estimate = NavSeries(
+        t, rec.est[:, 0], rec.est[:, 1], rec.est[:, 2], rec.est[:, 3:6], rec.est[:, 6:9]
+    )
     gnss = NavSeries(g.t, g.lat, g.lon, g.h, g.v_n, np.full((len(g.t), 3), np.nan))
     filt = FilterSeries(
         layout,
-        x_rec,
+        rec.x,
         truth_rec,
-        sig_rec,
-        cov_rec,
-        innov,
-        innov_sig,
-        nis_rec,
+        rec.sigma,
+        rec.cov,
+        rec.innov,
+        rec.innov_sigma,
+        rec.nis,
         list(MEASUREMENTS),
         np.full(s_len, np.nan),
         np.full((s_len, n_st), np.nan),
     )
-    events = list(init.events) + flight_events(streams)
+    events = list(su.init.events) + flight_events(streams)
     for a, b in config.outages:
         events += [
             Event(a, "outage_start", f"GNSS outage ({b - a:.0f} s)"),
@@ -437,17 +426,136 @@ def run_filter(
         truth=truth,
         estimate=estimate,
         gnss=gnss,
-        gnss_used=~in_outage,
+        gnss_used=su.gnss_used,
         filt=filt,
         outages=list(config.outages),
         events=events,
-        properties={"alignment": init.info},
-        sensed={"w_ib_b": w_rec, "f_b": f_rec},
-        lin_nav=NavSeries(
-            t, lin_rec["lat"], lin_rec["lon"], lin_rec["h"], lin_rec["v_n"], lin_rec["euler"]
-        ),
-        transition={"phi": phi_rec, "p_prior": prior_rec} if config.keep_transition else {},
+        properties={"alignment": su.init.info},
+        sensed={"w_ib_b": rec.w, "f_b": rec.f},
+        lin_nav=lin,
+        transition={"phi": rec.phi, "p_prior": rec.prior} if config.keep_transition else {},
     )
+
+
+def _sins_error(ins: NavSeries, truth: NavSeries) -> NDArray:
+    """The SINS navigation error (INS - truth) in state units, (S, 9)."""
+    e = np.empty((len(ins.t), 9))
+    e[:, 0] = _wrap(ins.lon - truth.lon)
+    e[:, 1] = ins.lat - truth.lat
+    e[:, 2] = ins.h - truth.h
+    e[:, 3:6] = ins.v_n - truth.v_n
+    e[:, 6:9] = ins.euler - truth.euler
+    e[:, 6] = _wrap(e[:, 6])
+    return e
+
+
+def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
+    """The drawn instrument errors in layout order (NaN when the streams do not say)."""
+    errors = streams.metadata.get("errors")
+    if errors is None:
+        return np.full(layout.size - layout.navigation.stop, np.nan)
+    return np.array(
+        [
+            errors.get(f"{b}/{c}", np.nan)
+            for b in layout.instrument_blocks
+            for c in BLOCKS[b].components
+        ]
+    )
+
+
+def _loop_compiled(streams, profile, config, su: _Setup, p0, rec: _Records, progress) -> None:
+    from fusion.filter_kernel import KernelState, run_epochs
+
+    imu, g, baro = streams.imu, streams.gnss, streams.baro
+    sins = Strapdown(su.init.state)
+    if len(su.epochs):
+        k0 = su.init.k0
+        sins.prime(imu.dtheta[k0], imu.dvel[k0])
+    ks = KernelState.start(config.layout, sins, p0)
+    j = su.epochs
+    fix_pos = np.stack([g.lat[j], g.lon[j], g.h[j]], -1)
+    fix_sigma = np.concatenate([g.sigma_pos[j], g.sigma_vel[j]], -1)
+    baro_h = baro.h[j] if config.baro else np.zeros(len(j))
+    baro_sigma = baro.sigma[j] if config.baro else np.zeros(len(j))
+    lever = np.asarray(profile.lever_arm_b, float)
+    for s0 in range(0, len(j), KERNEL_CHUNK):
+        s1 = min(s0 + KERNEL_CHUNK, len(j))
+        run_epochs(
+            ks.pos, ks.vel, ks.c_nb, ks.prev, ks.x, ks.p, ks.acc, ks.keep, ks.where, s0, s1,
+            imu.dtheta, imu.dvel, imu.dt, su.k_start, su.k_end, su.dt, su.gnss_used[j],
+            fix_pos, g.v_n[j], fix_sigma, baro_h, baro_sigma, config.baro, lever,
+            su.qc, su.q_states, su.r_factor, config.open_loop,
+            rec.x, rec.sigma, rec.cov, rec.innov, rec.innov_sigma, rec.nis, rec.w, rec.f,
+            rec.lin, rec.est, rec.phi, rec.prior,
+        )  # fmt: skip
+        if progress is not None:
+            progress(s1 - s0)
+
+
+def _loop_numpy(streams, profile, config, su: _Setup, p0, rec: _Records, progress) -> None:
+    """The reference loop: the filter step by step in numpy (see the module docstring)."""
+    layout = config.layout
+    imu, g, baro = streams.imu, streams.gnss, streams.baro
+    sins = Strapdown(su.init.state)
+    x, p = np.zeros(layout.size), p0
+    n_st, n_nav = layout.size, layout.navigation.stop
+    acc = {name: np.zeros(len(BLOCKS[name].components)) for name in INSTRUMENT_33 + ("baro_bias",)}
+    for s_i, j in enumerate(su.epochs):
+        sl = slice(su.k_start[s_i], su.k_end[s_i])
+        dt_blk = imu.dt[sl]
+        e_g = error_matrix(acc["gyro_scale"], acc["gyro_misalignment"])
+        e_a = error_matrix(acc["accel_scale"], acc["accel_misalignment"])
+        dth = (imu.dtheta[sl] - acc["gyro_bias"] * dt_blk[:, None]) @ np.linalg.inv(
+            np.eye(3) + e_g
+        ).T
+        dvl = (imu.dvel[sl] - acc["accel_bias"] * dt_blk[:, None]) @ np.linalg.inv(
+            np.eye(3) + e_a
+        ).T
+        sins.run(dth, dvl, dt_blk)
+        ins = sins.state
+        dt = float(su.dt[s_i])
+        w_mean, f_mean = dth.sum(0) / dt, dvl.sum(0) / dt
+        lin = Linearisation(ins.lat, ins.h, ins.v_n, mat2euler(ins.c_nb), w_mean, f_mean)
+        f_mat, g_mat = system_matrix_fast(lin, layout)
+        phi, q = discretise(f_mat, g_mat, su.qc, dt)
+        q[np.diag_indices(n_st)] += su.q_states * dt
+        x, p = predict(x, p, phi, q)
+        rec.w[s_i], rec.f[s_i] = w_mean, f_mean
+        rec.lin[s_i] = np.r_[ins.lat, ins.lon, ins.h, ins.v_n, lin.euler]
+        if config.keep_transition:
+            rec.phi[s_i], rec.prior[s_i] = phi, p
+        if su.gnss_used[j]:
+            pos_a, vel_a, h_mat, rm, rn_c = _measurement(ins, w_mean, profile.lever_arm_b, layout)
+            z = np.empty(6)
+            z[0] = (pos_a[0] - g.lat[j]) * rm
+            z[1] = pos_a[2] - g.h[j]
+            z[2] = _wrap(pos_a[1] - g.lon[j]) * rn_c
+            z[3:6] = vel_a - g.v_n[j]
+            r = np.diag(np.concatenate([g.sigma_pos[j], g.sigma_vel[j]]) ** 2) * su.r_factor
+            x, p, nu, s_cov = correct(x, p, z, h_mat, r)
+            rec.innov[s_i], rec.innov_sigma[s_i] = nu, np.sqrt(np.diag(s_cov))
+            rec.nis[s_i] = nis(nu, s_cov)
+        if config.baro:
+            # baro = h + offset: z = h_INS - (baro - offset estimate) = dh - residual offset
+            h_b = np.zeros((1, n_st))
+            h_b[0, layout.pos("position", "h")] = 1.0
+            h_b[0, layout.pos("baro_bias", "h")] = -1.0
+            z_b = np.array([ins.h - (baro.h[j] - acc["baro_bias"][0])])
+            x, p, _, _ = correct(x, p, z_b, h_b, np.array([[baro.sigma[j] ** 2 * su.r_factor]]))
+        rec.x[s_i] = x
+        if config.open_loop:
+            out = _corrected(ins, x, layout)
+        else:
+            out = _feedback(sins, x, layout)
+            for name in layout.instrument_blocks:
+                acc[name] += x[layout.index[name]]
+            rec.x[s_i, n_nav:] = np.concatenate([acc[b] for b in layout.instrument_blocks])
+            x = np.zeros(n_st)
+        rec.est[s_i] = np.r_[out.lat, out.lon, out.h, out.v_n, mat2euler(out.c_nb)]
+        rec.sigma[s_i] = np.sqrt(np.diag(p))
+        rec.cov[s_i] = p
+        if progress is not None and s_i % 100 == 0:
+            progress(min(100, len(su.epochs) - s_i))
 
 
 def _fix_attitude(c_nb: NDArray, d_euler: NDArray) -> NDArray:

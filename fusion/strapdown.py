@@ -220,10 +220,7 @@ class Strapdown:
         dvel = np.ascontiguousarray(dvel, dtype=float)
         dt = np.ascontiguousarray(np.broadcast_to(dt, dtheta.shape[:1]), dtype=float)
         if not self._primed and len(dt):
-            # no history before the first step: assume the motion was steady
-            self._prev[0], self._prev[1] = dtheta[0], dvel[0]
-            self._prev[2], self._prev[3] = self._vel, self._pos
-            self._primed = True
+            self.prime(dtheta[0], dvel[0])
         k = dtheta.shape[0]
         out = Trace(np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3, 3)))
         _integrate(
@@ -231,6 +228,17 @@ class Strapdown:
         )
         self._sync()
         return out
+
+    def prime(self, dtheta: NDArray, dvel: NDArray) -> None:
+        """Start the history before the first step: steady motion with these increments (3,)."""
+        self._prev[0], self._prev[1] = dtheta, dvel
+        self._prev[2], self._prev[3] = self._vel, self._pos
+        self._primed = True
+
+    def buffers(self) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """The state arrays a compiled loop advances in place: position (3,) [lat, lon, h],
+        velocity (3,), C_nb (3, 3) and the history (4, 3) of :func:`_integrate`."""
+        return self._pos, self._vel, self._c, self._prev
 
     def _sync(self) -> None:
         self.state = NavState(

@@ -1,0 +1,97 @@
+"""The compiled filter loop against its numpy reference, for every filter variant.
+
+Both loops take the same streams; every recorded series must agree to round-off (the two do
+the same arithmetic in a different order and through different BLAS calls).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fusion.filter import FilterConfig, run_filter
+from ingest.imu import load_profile
+from ingest.pipeline import ingest
+
+PROFILE = load_profile("navigation")
+#: the same filter model with a GNSS antenna 12 m ahead, 2 m up, 0.5 m right of the IMU
+LEVER = dataclasses.replace(PROFILE, lever_arm_b=np.array([12.0, 2.0, 0.5]))
+#: with an outage (prediction only) and the fixes back, on the ground and in the air
+OUTAGE = (1000.0, 1150.0)
+
+VARIANTS = {
+    "33 closed loop": (PROFILE, FilterConfig(outages=(OUTAGE,))),
+    "15 states": (PROFILE, FilterConfig(states=15, outages=(OUTAGE,))),
+    "open loop": (PROFILE, FilterConfig(open_loop=True, outages=(OUTAGE,))),
+    "baro, recommended tuning": (
+        PROFILE,
+        FilterConfig(baro=True, tuning="recommended", outages=(OUTAGE,)),
+    ),
+    "transitions kept": (PROFILE, FilterConfig(keep_transition=True, q_scale=2.0, p0_scale=3.0)),
+    "lever arm": (LEVER, FilterConfig(outages=(OUTAGE,))),
+    "lever arm, 15 states, open loop": (LEVER, FilterConfig(states=15, open_loop=True)),
+}
+
+
+@pytest.fixture(scope="module")
+def streams(bundled_segment, tmp_path_factory):
+    # alignment at rest, taxi, take-off: the early part of the bundled flight
+    csv = bundled_segment(0.0, 1300.0)
+    s, _ = ingest(csv, tmp_path_factory.mktemp("kernel") / "seg.mcap")
+    return s
+
+
+def _series(result) -> dict[str, np.ndarray]:
+    f, est, lin = result.filt, result.estimate, result.lin_nav
+    out = {
+        "estimate": f.estimate,
+        "truth": f.truth,
+        "sigma": f.sigma,
+        "covariance": f.covariance,
+        "innovation": f.innovation,
+        "innovation_sigma": f.innovation_sigma,
+        "nis": f.nis,
+        "lat": est.lat,
+        "lon": est.lon,
+        "h": est.h,
+        "v_n": est.v_n,
+        "euler": est.euler,
+        "lin_lat": lin.lat,
+        "lin_euler": lin.euler,
+        "w_ib_b": result.sensed["w_ib_b"],
+        "f_b": result.sensed["f_b"],
+    }
+    out.update({f"transition/{k}": v for k, v in result.transition.items()})
+    return out
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_compiled_loop_matches_numpy_reference(streams, name):
+    profile, config = VARIANTS[name]
+    ref = run_filter(streams, profile, config, engine="numpy")
+    fast = run_filter(streams, profile, config, engine="compiled")
+    a, b = _series(ref), _series(fast)
+    assert a.keys() == b.keys()
+    for key in a:
+        x, y = a[key], b[key]
+        assert x.shape == y.shape, key
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=key)
+        ok = ~np.isnan(x)
+        # relative to each series' own scale: round-off grows slowly over 1000+ steps
+        scale = np.max(np.abs(x[ok])) if ok.any() else 1.0
+        np.testing.assert_allclose(y[ok], x[ok], rtol=0, atol=1e-9 * scale + 1e-300, err_msg=key)
+    assert ref.events == fast.events
+    np.testing.assert_array_equal(ref.gnss_used, fast.gnss_used)
+
+
+def test_progress_counts_every_epoch(streams):
+    seen = []
+    res = run_filter(streams, *VARIANTS["15 states"], progress=seen.append)
+    assert sum(seen) == len(res.t)
+
+
+def test_unknown_engine_is_refused(streams):
+    with pytest.raises(ValueError, match="engine"):
+        run_filter(streams, PROFILE, FilterConfig(), engine="fortran")
