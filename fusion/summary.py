@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from fusion import earth
 from fusion.result import RunResult
@@ -74,7 +74,10 @@ def navigation_nees(result: RunResult) -> NDArray:
 
 def chi2_band(dof: int, runs: int = 1) -> tuple[float, float]:
     """Two-sided 95 % band of the average of ``runs`` NEES values with ``dof`` each."""
-    lo, hi = chi2.ppf([(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2], dof * runs)
+    k = dof * runs
+    # the chi-square quantile through the regularised incomplete gamma function: scipy.special
+    # loads in a third of the time of scipy.stats, which replay would otherwise import for this
+    lo, hi = 2.0 * gammaincinv(k / 2.0, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
     return float(lo / runs), float(hi / runs)
 
 

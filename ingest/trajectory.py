@@ -191,16 +191,29 @@ _gravity = numba.njit(cache=True)(earth.normal_gravity)
 _RATE = earth.RATE
 
 
-@numba.njit(cache=True)
+#: samples per task of the parallel sensed-output kernel
+SENSED_CHUNK = 1 << 14
+
+
+@numba.njit(cache=True, parallel=True)
 def _sensed_kernel(coef, x0, step, t, f_b, w_b):
     """f_b and w_ib_b at times ``t`` (as :meth:`MotionSample.sensed` of :meth:`Trajectory.at`).
 
     coef : (6, intervals, degree + 1) polynomial pieces of lat, lon, h, heading, pitch, roll.
-    One pass per sample with no temporaries: the numpy path is the reference (tests).
+    Samples are independent: chunks of them run on all cores.
     """
+    n_chunks = -(-t.shape[0] // SENSED_CHUNK)
+    for c in numba.prange(n_chunks):
+        _sensed_range(coef, x0, step, t, f_b, w_b, c * SENSED_CHUNK, (c + 1) * SENSED_CHUNK)
+
+
+@numba.njit(cache=True)
+def _sensed_range(coef, x0, step, t, f_b, w_b, start, stop):
+    """:func:`_sensed_kernel` for samples ``start .. stop - 1``: one pass per sample with no
+    temporaries; the numpy path is the reference (tests)."""
     n_int, n_c = coef.shape[1], coef.shape[2]
     val = np.empty((6, 3))
-    for k in range(t.shape[0]):
+    for k in range(start, min(stop, t.shape[0])):
         i = min(max(int((t[k] - x0) / step), 0), n_int - 1)
         dx = t[k] - (x0 + i * step)
         for ch in range(6):

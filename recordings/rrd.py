@@ -21,10 +21,9 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 from numpy.typing import NDArray
-from scipy import stats
 
 import replay
-from fusion import earth
+from fusion import earth, summary
 from fusion.result import FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat
 from fusion.states import BLOCKS, Layout
@@ -65,7 +64,9 @@ TENSOR_DTYPE = np.float32  #: covariance and correlation: half the bytes of floa
 UNION_MEMBERS = {np.float16: "F16", np.float32: "F32", np.float64: "F64"}
 TENSOR_CHUNK_STEPS = 512  #: steps per tensor chunk (~2 MB for 33 states), so none is huge
 DIM_NAMES = ("state", "state")
-NIS_CONFIDENCE = 0.95  #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
+NIS_CONFIDENCE = (
+    summary.CONFIDENCE
+)  #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
 HEADING_PERIOD_DEG = 360.0
 NANOSECONDS = 1_000_000_000
 
@@ -486,8 +487,7 @@ def log_tensors_per_step(rec: rr.RecordingStream, path: str, t: NDArray, stack: 
 
 def nis_bounds(m: int) -> tuple[float, float]:
     """The two-sided :data:`NIS_CONFIDENCE` chi-square interval for ``m`` degrees of freedom."""
-    tail = (1.0 - NIS_CONFIDENCE) / 2.0
-    return float(stats.chi2.ppf(tail, m)), float(stats.chi2.ppf(1.0 - tail, m))
+    return summary.chi2_band(m)
 
 
 def log_innovations(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> None:

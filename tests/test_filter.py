@@ -122,3 +122,19 @@ def test_antenna_lever_arm_is_applied(telemetry, tmp_path) -> None:
     lo, hi = chi2_band(9)
     nees = navigation_nees(knows)
     assert np.mean((nees > lo) & (nees < hi)) > 0.9
+
+
+@pytest.mark.parametrize(
+    ("dof", "runs", "lo", "hi"),
+    [
+        # chi-square 2.5 % and 97.5 % points from the published tables (NIST/SEMATECH e-Handbook
+        # 1.3.6.7.4), divided by the number of runs for an average
+        (6, 1, 1.237, 14.449),
+        (9, 1, 2.700, 19.023),
+        (90, 1, 65.647, 118.136),
+        (9, 10, 6.5647, 11.8136),
+    ],
+)
+def test_chi2_band_matches_published_quantiles(dof, runs, lo, hi):
+    got = chi2_band(dof, runs)
+    np.testing.assert_allclose(got, (lo, hi), atol=1e-3 * max(1.0, hi / 100))
