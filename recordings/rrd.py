@@ -397,8 +397,12 @@ def correlation(covariance: NDArray) -> NDArray:
 
 def log_covariance(rec: rr.RecordingStream, t: NDArray, covariance: NDArray) -> None:
     """The posterior covariance (SI units) and its correlation matrix at every step."""
-    send_tensors(rec, COVARIANCE, t, covariance.astype(TENSOR_DTYPE))
-    send_tensors(rec, CORRELATION, t, correlation(covariance).astype(TENSOR_DTYPE))
+    # slice by slice: for a long flight the float32 copies and the correlation of the whole
+    # history at once would add half as much memory again as the history itself
+    for start in range(0, len(t), TENSOR_CHUNK_STEPS):
+        part = slice(start, start + TENSOR_CHUNK_STEPS)
+        send_tensors(rec, COVARIANCE, t[part], covariance[part].astype(TENSOR_DTYPE))
+        send_tensors(rec, CORRELATION, t[part], correlation(covariance[part]).astype(TENSOR_DTYPE))
 
 
 class ArrowBatch:
