@@ -33,10 +33,11 @@ navigation block is inverted.
   ``WINDOW_S`` with nodes every ``NODE_SPACING_S``; each node stands for the fixes used since
   the previous one, its rows weighted by the square root of their count, so M^T M keeps the
   information of all the fixes (outages contribute nothing). The window is evaluated at the
-  end of every node interval -- one stacked SVD over (E, 6 * nodes, n) for the whole run --
-  and held until the next, i.e. the measures are piecewise constant over 20 s segments like
-  the system they describe. The linearisation point is the filter's INS solution with the
-  sensor outputs moved from the step means to the step ends (:func:`end_point_outputs`).
+  end of every node interval -- stacked SVDs over (E, 6 * nodes, n), ``CHUNK_WINDOWS`` at a
+  time -- and held until the next, i.e. the measures are piecewise constant over 20 s
+  segments like the system they describe. The linearisation point is the filter's INS
+  solution with the sensor outputs moved from the step means to the step ends
+  (:func:`end_point_outputs`); :func:`fill` linearises ``CHUNK_STEPS`` steps at a time.
 
 Scaling
 -------
@@ -124,6 +125,14 @@ WINDOW_S = 600.0
 #: node spacing of that window, s: the window's 31 nodes (186 rows) and one evaluation per node
 #: keep the stacked SVD of a 3 h flight at ~0.3 s (an SVD at every 1 s step would take ~6 s)
 NODE_SPACING_S = 20.0
+#: filter steps :func:`fill` linearises at once (rounded down to whole node segments): each
+#: (steps, n, n) array of a chunk (F, Phi and their temporaries) is then ~18 MB for n = 33,
+#: where the whole of an 11 h flight at 1 Hz would take ~0.35 GB per array. Measured on that
+#: flight: fill's extra peak 85 MB (0.86 GB unchunked), no slower than larger chunks
+CHUNK_STEPS = 2048
+#: windows per stacked SVD: its (windows, 6 * nodes, n) matrices, their U, M^+ and |M^+| are
+#: then ~12 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)
+CHUNK_WINDOWS = 256
 #: numerical rank: singular values of the scaled M above this fraction of the largest count
 #: (pure numerics: rounding in the SVD sits at ~1e-16 of s_max)
 RANK_RTOL = 1e-12
@@ -621,6 +630,8 @@ def linearise(
     used: NDArray,
     profile,
     layout: Layout,
+    dt: NDArray | None = None,
+    sigma_x: NDArray | None = None,
 ) -> Linearised:
     """The scaled model at S linearisation points (the end of each filter step).
 
@@ -630,37 +641,52 @@ def linearise(
     w_ib_b : (S, 3) rad/s and f_b : (S, 3) m/s^2, the mean sensor outputs over each step;
     used : (S,) bool, a fix at the step; profile : scales (:func:`prior_sigma`,
     :func:`measurement_sigma`) and the lever arm; layout : state layout
+    dt : (S,) s, the step lengths; default :func:`step_durations` of t
+    sigma_x : (n,) state scales; default :func:`prior_sigma` at the first point
+    (a part of a run passes the run's dt and scales, so that it is linearised as in the whole)
     """
-    t = np.asarray(t, dtype=float)
-    step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    dt = np.diff(t, prepend=t[0] - step)
+    dt = step_durations(t) if dt is None else np.asarray(dt, dtype=float)
     f = system_matrices(lat, h, v_n, euler, w_ib_b, f_b, layout)
     phi = transition_matrices(f, dt, layout)
     hm = measurement_matrices(lat, h, v_n, euler, w_ib_b, profile.lever_arm_b, layout)
-    sig_x = prior_sigma(profile, layout, float(lat[0]), float(h[0]))
+    if sigma_x is None:
+        sigma_x = prior_sigma(profile, layout, float(lat[0]), float(h[0]))
+    sig_x = np.asarray(sigma_x, dtype=float)
     sig_z = measurement_sigma(profile)
     h_s = hm * sig_x[None, None, :] / sig_z[None, :, None]
     return Linearised(phi, h_s, np.asarray(used, dtype=bool), sig_x, sig_z, layout)
 
 
-def linearise_run(result, profile) -> Linearised:
-    """:func:`linearise` at every filter step of ``result`` (a :class:`fusion.result.RunResult`):
-    the filter's INS solution at the step's end, with the sensor outputs at that instant
-    (:func:`end_point_outputs` of the step means the filter used)."""
-    nav, sensed = result.lin_nav, result.sensed
-    w_ib_b = end_point_outputs(sensed["w_ib_b"])
-    f_b = end_point_outputs(sensed["f_b"])
+def step_durations(t: NDArray) -> NDArray:
+    """Length of each filter step, s (S,), from the step ends t (S,): the first step, which has
+    no end before it, gets the median step."""
+    t = np.asarray(t, dtype=float)
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    return np.diff(t, prepend=t[0] - step)
+
+
+def linearise_run(result, profile, steps: slice = slice(None)) -> Linearised:
+    """:func:`linearise` at every filter step of ``result`` (a :class:`fusion.result.RunResult`),
+    or at the range ``steps`` of them: the filter's INS solution at the step's end, with the
+    sensor outputs at that instant (:func:`end_point_outputs` of the step means the filter used).
+
+    A range gets exactly the values of the whole run at its steps: step lengths, end-point
+    outputs and state scales are those of the run.
+    """
+    nav, sensed, layout = result.lin_nav, result.sensed, result.filt.layout
     return linearise(
-        result.t,
-        nav.lat,
-        nav.h,
-        nav.v_n,
-        nav.euler,
-        w_ib_b,
-        f_b,
-        gnss_used_per_step(result),
+        np.asarray(result.t, dtype=float)[steps],
+        nav.lat[steps],
+        nav.h[steps],
+        nav.v_n[steps],
+        nav.euler[steps],
+        end_point_outputs(sensed["w_ib_b"])[steps],
+        end_point_outputs(sensed["f_b"])[steps],
+        gnss_used_per_step(result)[steps],
         profile,
-        result.filt.layout,
+        layout,
+        dt=step_durations(result.t)[steps],
+        sigma_x=prior_sigma(profile, layout, float(nav.lat[0]), float(nav.h[0])),
     )
 
 
@@ -744,6 +770,141 @@ def analyse_window(
 
 
 @dataclass
+class NodeLattice:
+    """Where the windows of a run of S steps sit.
+
+    ends : (E,) step index of each lattice node, ``stride`` steps apart and ending at the last
+    step; every node is also an evaluation, the end of a window; stride : steps per node;
+    n_nodes : nodes per window; step_s : the median step, s
+    """
+
+    ends: NDArray
+    stride: int
+    n_nodes: int
+    step_s: float
+
+    @classmethod
+    def along(cls, t: NDArray, window_s: float, node_spacing_s: float) -> NodeLattice:
+        """The lattice for step times t (S,) s and the window and node spacing, s."""
+        s_len = len(t)
+        step_s = float(np.median(np.diff(t))) if s_len > 1 else 1.0
+        stride = max(int(round(node_spacing_s / step_s)), 1)
+        n_nodes = max(int(round(window_s / (stride * step_s))), 1) + 1
+        return cls(np.arange((s_len - 1) % stride, s_len, stride), stride, n_nodes, step_s)
+
+
+def lattice_nodes(lin: Linearised, ends: NDArray, stride: int) -> tuple[NDArray, NDArray]:
+    """What the windows are built from at the nodes ``ends``: transitions back and rows.
+
+    Node l stands for the steps after node l - 1 up to its own, so ``lin`` must start at the
+    step after the node before ``ends[0]``, or at the run's first step (whose node stands for
+    the steps from there).
+
+    Parameters
+    ----------
+    lin : the scaled model over those steps; ends : (E,) node steps, indices into ``lin``,
+    ``stride`` apart; stride : steps per node
+
+    Returns
+    -------
+    psi : (E, n, n) scaled ``D^-1 Phi(t_l, t_{l-1})^-1 D`` back over each node's segment (the
+    first node's, which would reach before ``lin``, is never used);
+    rows : (E, 6, n) scaled H at each node times the square root of the fixes used in its
+    segment, so that M^T M keeps the information of all of them
+    """
+    layout, n_st = lin.layout, lin.layout.size
+    # Phi(t_l, t_{l-1}) as the product of the segment's steps, newest first
+    seg = np.broadcast_to(np.eye(n_st), (len(ends), n_st, n_st)).copy()
+    nav, ins = layout.navigation, layout.instrument
+    for lag in range(stride):
+        older = lin.phi[np.clip(ends - lag, 0, None)]
+        new_nav = seg[:, nav, nav] @ older[:, nav, :]
+        new_nav[:, :, ins] += seg[:, nav, ins]
+        seg[:, nav, :] = new_nav
+    psi = scale_transitions(_inverse_transitions(seg, layout), lin.sigma_x)
+    counts = np.diff(np.cumsum(lin.used)[ends], prepend=0)
+    return psi, np.sqrt(counts)[:, None, None] * lin.h[ends]
+
+
+def run_nodes(
+    result, profile, lattice: NodeLattice, chunk_steps: int = CHUNK_STEPS
+) -> tuple[NDArray, NDArray]:
+    """:func:`lattice_nodes` of a whole run, linearised ``chunk_steps`` steps at a time.
+
+    Each chunk is a whole number of node segments, so its products over the segments are those
+    of the whole run: the result equals ``lattice_nodes(linearise_run(result, profile), ...)``
+    without holding (S, n, n) arrays.
+
+    Parameters
+    ----------
+    result : :class:`fusion.result.RunResult`; profile : the filter's profile;
+    lattice : the run's lattice; chunk_steps : steps per chunk (at least one segment)
+
+    Returns
+    -------
+    psi : (E, n, n); rows : (E, 6, n), as :func:`lattice_nodes`
+    """
+    ends, stride = lattice.ends, lattice.stride
+    per_chunk = max(chunk_steps // stride, 1)
+    parts = []
+    for a in range(0, len(ends), per_chunk):
+        chunk_ends = ends[a : a + per_chunk]
+        first = int(ends[a - 1]) + 1 if a else 0  # the first step of node a's segment
+        lin = linearise_run(result, profile, slice(first, int(chunk_ends[-1]) + 1))
+        parts.append(lattice_nodes(lin, chunk_ends - first, stride))
+    psi, rows = zip(*parts, strict=True)
+    return np.concatenate(psi), np.concatenate(rows)
+
+
+#: what :class:`ObservabilitySeries` keeps of :func:`spectra`
+_SERIES_MEASURES = ("rank", "singular", "log10_mu", "log10_pdet", "mu_i", "null_projection")
+
+
+@single_threaded_blas()
+def window_spectra(
+    psi: NDArray,
+    rows: NDArray,
+    n_nodes: int,
+    layout: Layout,
+    rtol: float = RANK_RTOL,
+    chunk_windows: int = CHUNK_WINDOWS,
+) -> dict[str, NDArray]:
+    """The measures of the window of ``n_nodes`` nodes ending at every node, (E, ...).
+
+    Rows come from the recursion ``R_m[l] = R_{m-1}[l-1] Phi(t_l, t_{l-1})^-1``, so every
+    window is built in ``n_nodes - 1`` batched products; the windows go through :func:`spectra`
+    ``chunk_windows`` at a time, each chunk's recursion starting ``n_nodes - 1`` nodes early so
+    that its first windows are whole (the same products as without chunks).
+
+    Parameters
+    ----------
+    psi : (E, n, n) and rows : (E, 6, n) of :func:`lattice_nodes`; n_nodes : nodes per window;
+    layout : state layout; rtol : of the rank; chunk_windows : windows per stacked SVD
+
+    Returns
+    -------
+    dict of ``rank``, ``singular``, ``log10_mu``, ``log10_pdet``, ``mu_i`` and
+    ``null_projection`` as :func:`spectra` (without ``v`` and ``pinv``)
+    """
+    n_ends, n_st = len(rows), layout.size
+    parts: dict[str, list[NDArray]] = {k: [] for k in _SERIES_MEASURES}
+    for a in range(0, n_ends, chunk_windows):
+        lo, b = max(a - n_nodes + 1, 0), min(a + chunk_windows, n_ends)
+        r = rows[lo:b]
+        m_all = np.zeros((b - lo, n_nodes, 6, n_st))
+        m_all[:, 0] = r
+        for m in range(1, n_nodes):
+            nxt = np.zeros_like(r)
+            nxt[1:] = _right_multiply(r[:-1], psi[lo + 1 : b], layout)
+            r = nxt
+            m_all[:, m] = r
+        out = spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
+        for k, v in parts.items():
+            v.append(out[k])
+    return {k: np.concatenate(v) for k, v in parts.items()}
+
+
+@dataclass
 class ObservabilitySeries:
     """The measures over a run, evaluated at the end of each ``node_spacing_s`` segment.
 
@@ -764,6 +925,21 @@ class ObservabilitySeries:
     null_projection: NDArray
     seconds: float = 0.0
 
+    @classmethod
+    def of(
+        cls, t: NDArray, lattice: NodeLattice, measures: dict[str, NDArray], seconds: float
+    ) -> ObservabilitySeries:
+        """The series of :func:`window_spectra` ``measures`` on ``lattice`` along t (S,) s."""
+        spacing = lattice.stride * lattice.step_s
+        return cls(
+            t=t,
+            ends=lattice.ends,
+            window_s=float((lattice.n_nodes - 1) * spacing),
+            node_spacing_s=float(spacing),
+            **measures,
+            seconds=seconds,
+        )
+
     def per_step(self, values: NDArray) -> NDArray:
         """Hold each evaluation until the next: (E, ...) -> (S, ...), NaN before the first."""
         which = np.searchsorted(self.ends, np.arange(len(self.t)), side="right") - 1
@@ -782,12 +958,12 @@ def observability_series(
 ) -> ObservabilitySeries:
     """mu, mu_i, rank and singular values over a sliding window, batched over the run.
 
-    The evaluations sit on a lattice of steps ``node_spacing_s`` apart ending at the last step;
-    the window of each holds the lattice nodes of the last ``window_s``, each node standing for
-    the fixes used since the previous node (rows weighted by the square root of their count).
-    Rows come from the recursion ``R_m[l] = R_{m-1}[l-1] Phi(t_l, t_{l-1})^-1``, so every window
-    is built in ``window_s / node_spacing_s`` batched products; one stacked SVD then gives all
-    the measures.
+    The evaluations sit on a lattice of steps ``node_spacing_s`` apart ending at the last step
+    (:class:`NodeLattice`); the window of each holds the lattice nodes of the last
+    ``window_s``, each node standing for the fixes used since the previous node (rows weighted
+    by the square root of their count, :func:`lattice_nodes`); stacked SVDs then give all the
+    measures (:func:`window_spectra`). :func:`fill` computes the same without ``lin`` of the
+    whole run.
 
     Parameters
     ----------
@@ -797,46 +973,11 @@ def observability_series(
     import time
 
     t0 = time.perf_counter()
-    s_len = len(lin.used)
-    t = np.arange(s_len, dtype=float) if t is None else np.asarray(t, dtype=float)
-    step_s = float(np.median(np.diff(t))) if s_len > 1 else 1.0
-    stride = max(int(round(node_spacing_s / step_s)), 1)
-    n_nodes = max(int(round(window_s / (stride * step_s))), 1) + 1
-    ends = np.arange((s_len - 1) % stride, s_len, stride)
-    layout, n_st = lin.layout, lin.layout.size
-    # transitions between consecutive lattice nodes, Phi(t_l, t_{l-1}), as products of steps
-    seg = np.broadcast_to(np.eye(n_st), (len(ends), n_st, n_st)).copy()
-    nav, ins = layout.navigation, layout.instrument
-    for lag in range(stride):
-        older = lin.phi[np.clip(ends - lag, 0, None)]
-        new_nav = seg[:, nav, nav] @ older[:, nav, :]
-        new_nav[:, :, ins] += seg[:, nav, ins]
-        seg[:, nav, :] = new_nav
-    psi = scale_transitions(_inverse_transitions(seg, layout), lin.sigma_x)
-    counts = np.cumsum(lin.used)[ends]
-    counts = np.diff(counts, prepend=0)
-    rows = np.sqrt(counts)[:, None, None] * lin.h[ends]
-    m_all = np.zeros((len(ends), n_nodes, 6, n_st))
-    m_all[:, 0] = rows
-    for m in range(1, n_nodes):
-        nxt = np.zeros_like(rows)
-        nxt[1:] = _right_multiply(rows[:-1], psi[1:], layout)
-        rows = nxt
-        m_all[:, m] = rows
-    out = spectra(m_all.reshape(len(ends), n_nodes * 6, n_st), rtol)
-    return ObservabilitySeries(
-        t=t,
-        ends=ends,
-        window_s=float((n_nodes - 1) * stride * step_s),
-        node_spacing_s=float(stride * step_s),
-        rank=out["rank"],
-        singular=out["singular"],
-        log10_mu=out["log10_mu"],
-        log10_pdet=out["log10_pdet"],
-        mu_i=out["mu_i"],
-        null_projection=out["null_projection"],
-        seconds=time.perf_counter() - t0,
-    )
+    t = np.arange(len(lin.used), dtype=float) if t is None else np.asarray(t, dtype=float)
+    lattice = NodeLattice.along(t, window_s, node_spacing_s)
+    psi, rows = lattice_nodes(lin, lattice.ends, lattice.stride)
+    measures = window_spectra(psi, rows, lattice.n_nodes, lin.layout, rtol)
+    return ObservabilitySeries.of(t, lattice, measures, time.perf_counter() - t0)
 
 
 # --- the filter's view (Ham and Brown) ----------------------------------------------------------
@@ -1027,7 +1168,14 @@ def quantity_rows(w_ib_b: NDArray, f_b: NDArray, layout: Layout) -> tuple[list[s
 # --- per-step measures of a run -------------------------------------------------------------------
 
 
-def fill(result, profile, window_s: float = WINDOW_S, node_spacing_s: float = NODE_SPACING_S):
+def fill(
+    result,
+    profile,
+    window_s: float = WINDOW_S,
+    node_spacing_s: float = NODE_SPACING_S,
+    chunk_steps: int = CHUNK_STEPS,
+    chunk_windows: int = CHUNK_WINDOWS,
+):
     """Compute the measures along ``result`` and store them in ``result.filt``.
 
     ``filt.mu`` gets log10 of the pseudo-determinant of the scaled M^T M (the method's mu of the
@@ -1036,10 +1184,15 @@ def fill(result, profile, window_s: float = WINDOW_S, node_spacing_s: float = NO
     ``result.properties["observability"]`` the settings and the rank range;
     ``result.timings["observability_s"]`` the wall time.
 
+    The same as :func:`observability_series` of :func:`linearise_run`, but the run is
+    linearised in chunks (:func:`run_nodes`), so the peak memory does not grow with the
+    per-step matrices of the whole flight.
+
     Parameters
     ----------
     result : :class:`fusion.result.RunResult` (changed in place); profile : the filter's profile
-    (scales and lever arm); window_s, node_spacing_s : s
+    (scales and lever arm); window_s, node_spacing_s : s; chunk_steps : filter steps linearised
+    at once; chunk_windows : windows per stacked SVD
 
     Returns
     -------
@@ -1049,8 +1202,13 @@ def fill(result, profile, window_s: float = WINDOW_S, node_spacing_s: float = NO
 
     t0 = time.perf_counter()
     with single_threaded_blas():
-        lin = linearise_run(result, profile)
-        series = observability_series(lin, window_s, node_spacing_s, t=result.t)
+        t = np.asarray(result.t, dtype=float)
+        lattice = NodeLattice.along(t, window_s, node_spacing_s)
+        psi, rows = run_nodes(result, profile, lattice, chunk_steps)
+        measures = window_spectra(
+            psi, rows, lattice.n_nodes, result.filt.layout, RANK_RTOL, chunk_windows
+        )
+        series = ObservabilitySeries.of(t, lattice, measures, time.perf_counter() - t0)
     result.filt.mu = series.per_step(series.log10_pdet)
     with np.errstate(divide="ignore"):
         result.filt.mu_i = series.per_step(np.log10(series.mu_i))

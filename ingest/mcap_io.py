@@ -903,8 +903,13 @@ def as_stored(streams: Streams) -> Streams:
     Returns
     -------
     Streams
-        New streams: times on the nanosecond grid, latitudes and longitudes through degrees,
-        sigmas through variances, telemetry as float64, metadata through JSON.
+        New stream objects. Times (on the nanosecond grid), latitudes and longitudes (through
+        degrees) and the GNSS position sigmas (through variances) are new arrays; every other
+        array -- IMU dt and increments, heights, velocities, attitude, the other sigmas and
+        the telemetry columns -- is the input's own array when it is already C-contiguous
+        float64 (the values would not change), otherwise a float64 copy. So the result
+        shares memory with ``streams``: change neither in place. Metadata goes through JSON
+        (new objects).
     """
 
     def t(x: NDArray) -> NDArray:
@@ -914,7 +919,8 @@ def as_stored(streams: Streams) -> Streams:
         return np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
 
     def f8(x: NDArray) -> NDArray:
-        return np.array(x, dtype=np.float64)
+        # no copy where none is needed: for 11 h at 100 Hz a copy of the streams is ~0.55 GB
+        return np.ascontiguousarray(x, dtype=np.float64)
 
     imu, tru, gnss, baro = streams.imu, streams.truth, streams.gnss, streams.baro
     return Streams(

@@ -206,6 +206,32 @@ def test_fill_puts_the_measures_into_the_run():
     assert result.timings["observability_s"] < 2.0
 
 
+@pytest.mark.parametrize(
+    ("window_s", "spacing_s"),
+    [(ob.WINDOW_S, ob.NODE_SPACING_S), (200.0, 7.0)],
+    ids=["default", "short-window-uneven-lattice"],
+)
+def test_fill_in_chunks_equals_the_whole_run(window_s: float, spacing_s: float):
+    """Chunks of 153 steps (a whole number of node segments, not of the run) and of 11 windows
+    give the measures of the whole run linearised at once. With 7 s nodes over 600 steps the
+    first segment is short, and 30-node windows make a chunk's recursion start early."""
+    traj = oc.motion_trajectory("psi_rotation", DURATION_S)
+    result, _ = oc.run_motion(oc.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    whole = ob.observability_series(
+        ob.linearise_run(result, PROFILE), window_s, spacing_s, result.t
+    )
+    series = ob.fill(result, PROFILE, window_s, spacing_s, chunk_steps=153, chunk_windows=11)
+    stride = round(spacing_s)
+    assert len(series.ends) > 2 * (153 // stride) and len(series.ends) % 11  # chunks, a partial
+    np.testing.assert_array_equal(series.ends, whole.ends)
+    np.testing.assert_array_equal(series.rank, whole.rank)
+    np.testing.assert_allclose(result.filt.mu, whole.per_step(whole.log10_pdet), rtol=0, atol=1e-9)
+    with np.errstate(divide="ignore"):
+        log_mu_i = whole.per_step(np.log10(whole.mu_i))
+    assert np.any(np.isinf(log_mu_i))
+    np.testing.assert_allclose(result.filt.mu_i, log_mu_i, rtol=0, atol=1e-9)  # inf where inf
+
+
 # --- the stationary base --------------------------------------------------------------------------
 
 
