@@ -115,20 +115,58 @@ def _imu_inverse(acc, scale0, mis0):
 
 
 @numba.njit(cache=True)
-def _joseph(x, p, z, h, r, nu, s_diag):
+def _joseph(x, p, z, h, r, cols, nu, s_diag):
     """Joseph-form update of x, p in place (as :func:`fusion.kalman.correct`); returns the NIS
-    and writes the innovation and the sqrt of the innovation covariance's diagonal."""
-    hp = h @ p
-    s = hp @ h.T + r
+    and writes the innovation and the sqrt of the innovation covariance's diagonal.
+
+    H (m, n) is zero outside the columns ``cols`` (the GNSS rows see only navigation errors,
+    the baro row height and baro offset), so every product with H or K H runs over those
+    columns only: (I - K H) P (I - K H)^T = A - A[:, c] (K H[:, c])^T with A = P - K H[:, c]
+    P[c, :], the same matrix in a third of the operations.
+    """
+    hc = np.ascontiguousarray(h[:, cols])
+    pc = np.ascontiguousarray(p[cols, :])
+    hp = hc @ pc
+    s = np.ascontiguousarray(hp[:, cols]) @ hc.T + r
     k = np.linalg.solve(s, hp).T
-    nu[:] = z - h @ x
-    ikh = np.eye(len(x)) - k @ h
-    p_new = ikh @ p @ ikh.T + k @ r @ k.T
+    nu[:] = z - hc @ x[cols]
+    khc = k @ hc
+    a = p - khc @ pc
+    p_new = a - np.ascontiguousarray(a[:, cols]) @ khc.T + k @ r @ k.T
     x += k @ nu
     p[:, :] = 0.5 * (p_new + p_new.T)
     for i in range(len(nu)):
         s_diag[i] = np.sqrt(s[i, i])
     return nu @ np.linalg.solve(s, nu)
+
+
+@numba.njit(cache=True)
+def _predict(x, p, fdt, gq, q_states, dt, n_nav):
+    """x, P through ``Phi = I + F dt + (F dt)^2 / 2`` and the trapezoidal Q (as
+    :func:`fusion.error_model.discretise` and :func:`fusion.kalman.predict`), in place;
+    returns Phi.
+
+    The instrument errors are constants: rows ``n_nav:`` of F are zero, so Phi = [[A, B], [0,
+    I]] and only its first ``n_nav`` rows need products; G too has only navigation rows, so
+    Q's noise part is the navigation block ``(A Gq A^T + Gq) dt / 2``.
+    """
+    n = len(x)
+    nav = fdt[:n_nav]
+    phi = np.eye(n)
+    phi[:n_nav] += nav + 0.5 * (np.ascontiguousarray(nav[:, :n_nav]) @ nav)
+    a = np.ascontiguousarray(phi[:n_nav, :n_nav])
+    q_nav = 0.5 * (a @ gq @ a.T + gq) * dt
+    phi_nav = np.ascontiguousarray(phi[:n_nav])
+    x[:n_nav] = phi_nav @ x
+    tmp = p.copy()
+    tmp[:n_nav] = phi_nav @ p
+    p_new = tmp.copy()
+    p_new[:, :n_nav] = tmp @ phi_nav.T
+    p_new[:n_nav, :n_nav] += 0.5 * (q_nav + q_nav.T)
+    for i in range(n):
+        p_new[i, i] += q_states[i] * dt
+    p[:, :] = 0.5 * (p_new + p_new.T)
+    return phi
 
 
 @numba.njit(cache=True)
@@ -205,7 +243,8 @@ def run_epochs(
         np.empty((3, 3)),
         np.empty((3, 3, 3)),
     )
-    eye = np.eye(n)
+    nav_cols = np.arange(n_nav)
+    baro_cols = np.array([h_i, baro_i])
     for s in range(s0, s1):
         # 1. IMU correction by the accumulated instrument estimates
         ig = _imu_inverse(acc, _GS, _GM)
@@ -249,15 +288,8 @@ def run_epochs(
                 f[i, j] = f_full[keep[i], keep[j]] * dt
             for j in range(6):
                 g[i, j] = g_full[keep[i], j]
-        phi = eye + f + 0.5 * (f @ f)
-        gq = g @ qc @ g.T
-        q = 0.5 * (phi @ gq @ phi.T + gq) * dt
-        q = 0.5 * (q + q.T)
-        for i in range(n):
-            q[i, i] += q_states[i] * dt
-        x[:] = phi @ x
-        p_new = phi @ p @ phi.T + q
-        p[:, :] = 0.5 * (p_new + p_new.T)
+        gq = g[:n_nav] @ qc @ g[:n_nav].T
+        phi = _predict(x, p, f, gq, q_states, dt, n_nav)
         out_w[s], out_f[s] = w_mean, f_mean
         for i in range(3):
             out_lin[s, i] = st_pos[i]
@@ -310,14 +342,14 @@ def run_epochs(
             r = np.zeros((6, 6))
             for i in range(6):
                 r[i, i] = fix_sigma[s, i] ** 2 * r_factor
-            out_nis[s] = _joseph(x, p, z, hm, r, out_innov[s], out_innov_sigma[s])
+            out_nis[s] = _joseph(x, p, z, hm, r, nav_cols, out_innov[s], out_innov_sigma[s])
         # baro = h + offset: z = h_INS - (baro - offset estimate) = dh - residual offset
         if use_baro:
             hb = np.zeros((1, n))
             hb[0, h_i], hb[0, baro_i] = 1.0, -1.0
             zb = np.array([st_pos[2] - (baro_h[s] - acc[_BARO])])
             rb = np.array([[baro_sigma[s] ** 2 * r_factor]])
-            _joseph(x, p, zb, hb, rb, np.empty(1), np.empty(1))
+            _joseph(x, p, zb, hb, rb, baro_cols, np.empty(1), np.empty(1))
         out_x[s] = x
         # 5. output: feedback (closed loop) or the SINS minus the estimate (open loop)
         c_out = np.empty((3, 3))

@@ -141,10 +141,10 @@ def synthesise(
         for b in range(n_blocks):
             sl = slice(b * BLOCK_STEPS, min((b + 1) * BLOCK_STEPS, steps))
             grid = t[sl.start : sl.stop + 1]
-            mo = traj.at(grid[:-1] if sl.stop < steps else grid)
+            nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
             end = sl.stop if sl.stop < steps else steps + 1
-            lat[sl.start : end], lon[sl.start : end], h[sl.start : end] = mo.lat, mo.lon, mo.h
-            v_n[sl.start : end], euler[sl.start : end] = mo.v_n, mo.euler
+            lat[sl.start : end], lon[sl.start : end], h[sl.start : end] = nav[:, :3].T
+            v_n[sl.start : end], euler[sl.start : end] = nav[:, 3:6], nav[:, 6:9]
             ideal_th, ideal_dv = traj.increments(grid)
             dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, np.diff(grid))
             advance()

@@ -191,8 +191,46 @@ _gravity = numba.njit(cache=True)(earth.normal_gravity)
 _RATE = earth.RATE
 
 
-#: samples per task of the parallel sensed-output kernel
+#: samples per task of the parallel kernels
 SENSED_CHUNK = 1 << 14
+
+
+@numba.njit(cache=True, inline="always")
+def _horner(coef, x0, step, t, val):
+    """Value, first and second derivative of every channel at time ``t`` into ``val`` (6, 3),
+    as :meth:`PiecewisePolynomial.values`."""
+    n_int, n_c = coef.shape[1], coef.shape[2]
+    i = min(max(int((t - x0) / step), 0), n_int - 1)
+    dx = t - (x0 + i * step)
+    for ch in range(6):
+        v, d1, d2 = coef[ch, i, 0], 0.0, 0.0
+        for j in range(1, n_c):
+            d2 = d2 * dx + 2.0 * d1
+            d1 = d1 * dx + v
+            v = v * dx + coef[ch, i, j]
+        val[ch, 0], val[ch, 1], val[ch, 2] = v, d1, d2
+
+
+@numba.njit(cache=True, parallel=True)
+def _navigation_kernel(coef, x0, step, t, out):
+    """lat, lon, h, v_n and euler at times ``t`` into ``out`` (N, 9), as :meth:`Trajectory.at`
+    (longitude wrapped to [-pi, pi], heading to [0, 2 pi)), in chunks on all cores."""
+    n_chunks = -(-t.shape[0] // SENSED_CHUNK)
+    for c in numba.prange(n_chunks):
+        val = np.empty((6, 3))
+        for k in range(c * SENSED_CHUNK, min((c + 1) * SENSED_CHUNK, t.shape[0])):
+            _horner(coef, x0, step, t[k], val)
+            lat, lon, h = val[0, 0], val[1, 0], val[2, 0]
+            m, n = _radii(lat)
+            out[k, 0] = lat
+            out[k, 1] = np.arctan2(np.sin(lon), np.cos(lon))
+            out[k, 2] = h
+            out[k, 3] = (m + h) * val[0, 1]
+            out[k, 4] = val[2, 1]
+            out[k, 5] = (n + h) * np.cos(lat) * val[1, 1]
+            out[k, 6] = val[3, 0] % (2.0 * np.pi)
+            out[k, 7] = val[4, 0]
+            out[k, 8] = val[5, 0]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -211,18 +249,9 @@ def _sensed_kernel(coef, x0, step, t, f_b, w_b):
 def _sensed_range(coef, x0, step, t, f_b, w_b, start, stop):
     """:func:`_sensed_kernel` for samples ``start .. stop - 1``: one pass per sample with no
     temporaries; the numpy path is the reference (tests)."""
-    n_int, n_c = coef.shape[1], coef.shape[2]
     val = np.empty((6, 3))
     for k in range(start, min(stop, t.shape[0])):
-        i = min(max(int((t[k] - x0) / step), 0), n_int - 1)
-        dx = t[k] - (x0 + i * step)
-        for ch in range(6):
-            v, d1, d2 = coef[ch, i, 0], 0.0, 0.0
-            for j in range(1, n_c):
-                d2 = d2 * dx + 2.0 * d1
-                d1 = d1 * dx + v
-                v = v * dx + coef[ch, i, j]
-            val[ch, 0], val[ch, 1], val[ch, 2] = v, d1, d2
+        _horner(coef, x0, step, t[k], val)
         lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
         dlon, ddlon = val[1, 1], val[1, 2]
         h, dh, ddh = val[2, 0], val[2, 1], val[2, 2]
@@ -305,6 +334,15 @@ class Trajectory:
         euler_rate = np.stack([a[1] for a in att], axis=-1)
         euler[..., 0] = np.mod(euler[..., 0], 2.0 * np.pi)
         return MotionSample(t, lat, np.angle(np.exp(1j * lon)), h, v_n, vdot_n, euler, euler_rate)
+
+    def navigation(self, t: NDArray) -> NDArray:
+        """(N, 9) [lat, lon, h, v_n, euler] at times ``t`` (N,) by the compiled kernel: the
+        navigation part of :meth:`at` (its reference in the tests) without the derivatives."""
+        t = np.ascontiguousarray(t, dtype=float)
+        out = np.empty((len(t), 9))
+        p = self._poly["lat"]
+        _navigation_kernel(self._coef, p.x0, p.step, t, out)
+        return out
 
     def increments(self, t: NDArray) -> tuple[NDArray, NDArray]:
         """Ideal IMU increments over the steps ``[t[k], t[k+1]]``.

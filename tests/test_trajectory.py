@@ -45,3 +45,17 @@ def test_steady_motion_at_the_ends_is_not_bent() -> None:
     dm, _ = earth.principal_radii_derivative(lat0 + rate * tt)
     np.testing.assert_allclose(mo.v_n[:, 0], (m + h0) * rate, atol=1e-6)
     np.testing.assert_allclose(mo.vdot_n[:, 0], dm * rate**2, atol=1e-5)
+
+
+def test_navigation_kernel_equals_the_numpy_reference(synthetic_csv) -> None:
+    from ingest.pipeline import IngestReport, fit_motion
+    from ingest.telemetry import read_telemetry
+
+    traj = fit_motion(read_telemetry(synthetic_csv), FitSettings(), IngestReport(0, 0, 0))
+    t = np.linspace(*traj.span, 50_001)  # several kernel chunks, the last one partial
+    mo, nav = traj.at(t), traj.navigation(t)
+    np.testing.assert_allclose(nav[:, 0], mo.lat, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(nav[:, 1], mo.lon, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(nav[:, 2], mo.h, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(nav[:, 3:6], mo.v_n, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(nav[:, 6:9], mo.euler, rtol=0, atol=1e-15)
