@@ -45,7 +45,9 @@ import os
 import re
 import struct
 import zlib
-from collections.abc import Mapping, Sequence
+from collections import deque
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -720,6 +722,31 @@ def _compress(raw: NDArray, compression: str) -> bytes:
     return raw.tobytes()
 
 
+#: chunks encoded ahead of the writer (bounds the memory held by finished chunks)
+ENCODE_AHEAD = 4
+
+
+def _encoded_chunks(topics: list[_Topic], plan: list, compression: str) -> Iterator[tuple]:
+    """(topic order, records, compressed bytes, CRC-32 of the records) of each planned chunk,
+    in plan order, encoded on two worker threads: zstd, lz4 and crc32 release the GIL, so
+    compressing the next chunks overlaps writing this one."""
+
+    def encode(item):
+        _, order, start, stop = item
+        rec = topics[order].records(start, stop)
+        raw = rec.view(np.uint8)
+        return order, rec, _compress(raw, compression), zlib.crc32(raw)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        pending: deque = deque()
+        for item in plan:
+            pending.append(pool.submit(encode, item))
+            if len(pending) > ENCODE_AHEAD:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
 def _write_file(
     out: io.BufferedWriter, topics: list[_Topic], metadata: list[Metadata], compression: str
 ) -> None:
@@ -768,18 +795,16 @@ def _write_file(
 
     chunk_indexes = []
     counts: dict[int, int] = {}
-    for _, order, start, stop in plan:
+    for order, rec, data, crc in _encoded_chunks(topics, plan, compression):
         topic = topics[order]
-        rec = topic.records(start, stop)
         raw = rec.view(np.uint8)
-        data = _compress(raw, compression)
         log_time = rec["log_time"]
         chunk = Chunk(
             compression=compression,
             data=data,
             message_start_time=int(log_time.min()),
             message_end_time=int(log_time.max()),
-            uncompressed_crc=zlib.crc32(raw),
+            uncompressed_crc=crc,
             uncompressed_size=raw.size,
         )
         chunk_start = out.tell()

@@ -550,7 +550,9 @@ def test_a_failing_write_leaves_no_file(tmp_path, monkeypatch, streams):
     target = tmp_path / "out.mcap"
     with pytest.raises(OSError, match="No space"):
         write_mcap(target, streams)
-    assert len(calls) == 3  # it did fail midway, after writing chunks
+    # it did fail midway, after writing chunks (those queued behind the failing one may have
+    # been compressed already: the encoder runs ENCODE_AHEAD chunks ahead of the writer)
+    assert 3 <= len(calls) <= 3 + mcap_io.ENCODE_AHEAD
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []  # no temporary file left either
 
