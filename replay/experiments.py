@@ -74,7 +74,12 @@ from replay.errors import InputError
 STANDARD_VARIANTS = tuple(
     (states, tuning) for states in (33, 15) for tuning in ("theoretical", "recommended")
 )
-SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+SINGLE_THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",  # the pool is the parallelism: no kernel threads per worker
+}
 #: columns of the result files, in order (``time_*`` are wall-clock and not reproducible)
 COLUMNS = [
     "key",
