@@ -1,16 +1,25 @@
-"""Benchmark: time and peak memory of each stage of ingest and run on a flight.
+"""Benchmark: wall time and peak memory of every stage, on the bundled and a long-haul flight.
 
-    python benchmarks/bench_run.py [il96.csv] [--outage 2000s]
-    python benchmarks/bench_run.py --long-haul 11     # a generated 11 h flight
+    python benchmarks/bench_run.py                 # il96.csv and an 11 h flight, + `replay run`
+    python benchmarks/bench_run.py --all           # also `replay observability` and `compare`
+    python benchmarks/bench_run.py --flight il96.csv          # one flight only
+    python benchmarks/bench_run.py --long-haul 11             # one generated flight only
 
-Prints the stage timings (CSV read, interpolation, IMU synthesis, MCAP write, filter,
-recording), the end-to-end wall time, the ratio to real time and the peak resident memory.
-Outputs go to a temporary folder.
+Each flight runs in a process of its own, so that its peak resident memory is its own: stages
+CSV read, interpolation, IMU synthesis, GNSS synthesis, MCAP write, strapdown + filter (33
+states, a 2000 s outage), mu and mu_i at every filter step, recording. Then ``replay run
+il96.csv --outage 2000s`` as a user runs it (a fresh copy of the CSV, so the first run ingests
+and the second reuses the MCAP), timed from the outside with its start-up. The figures are
+checked against the targets of the speed issue. Outputs go to a temporary folder.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import resource
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -19,19 +28,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from fusion import earth, observability
-from fusion.filter import FilterConfig, default_outage, run_filter
-from fusion.units import HOUR, STANDARD_GRAVITY
-from ingest.imu import load_profile
-from ingest.pipeline import ingest
-from recordings.rrd import write
-from replay.commands import parse_duration
-from replay.progress import Stages
+ROOT = Path(__file__).resolve().parents[1]
+LONG_HAUL_H = 11.0
+OUTAGE = "2000s"
+#: the speed issue's figures: replay run (s, GB), long-haul time over bundled time, long-haul GB,
+#: replay observability (s)
+TARGETS = {"run_s": 10.0, "run_gb": 1.5, "ratio": 4.0, "long_gb": 2.0, "observability_s": 60.0}
 
 
 def long_haul(hours: float, path: Path) -> Path:
     """A smooth long-haul flight at 1 Hz: 15 min at rest, take-off run, climb to 11 km, cruise
     at 250 m/s with a turn every two hours, descent, landing roll, rest (canonical CSV)."""
+    from fusion import earth
+    from fusion.units import HOUR, STANDARD_GRAVITY
+
     dense = 10  # samples per second of the integration grid
     total = hours * HOUR
     t = np.arange(0.0, total + 1.0 / dense, 1.0 / dense)
@@ -72,30 +82,134 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     return x**3 * (10 - 15 * x + 6 * x * x)
 
 
-def main(argv: list[str]) -> None:
-    csv = Path(argv[0]) if argv and not argv[0].startswith("-") else Path("il96.csv")
-    outage = parse_duration(argv[argv.index("--outage") + 1]) if "--outage" in argv else 2000.0
-    with tempfile.TemporaryDirectory() as tmp, Stages(quiet=True) as stages:
-        if "--long-haul" in argv:
-            csv = long_haul(float(argv[argv.index("--long-haul") + 1]), Path(tmp) / "long.csv")
+def bench_flight(csv: Path, tmp: Path) -> dict:
+    """Every stage on one flight, in this process: {stage: (s, peak MB so far)}, totals."""
+    t_start = time.perf_counter()
+    from fusion import observability
+    from fusion.filter import FilterConfig, default_outage, run_filter
+    from ingest.imu import load_profile
+    from ingest.pipeline import ingest
+    from recordings.rrd import write
+    from replay.commands import parse_duration
+    from replay.progress import Stages
+
+    imports_s = time.perf_counter() - t_start
+    with Stages(quiet=True) as stages:
         t0 = time.perf_counter()
-        streams, _ = ingest(csv, Path(tmp) / "bench.mcap", stages=stages)
+        streams, _ = ingest(csv, tmp / "bench.mcap", stages=stages)
         profile = load_profile("navigation")
-        config = FilterConfig(outages=(default_outage(streams, outage),))
+        config = FilterConfig(outages=(default_outage(streams, parse_duration(OUTAGE)),))
         with stages.stage("strapdown + filter"):
             result = run_filter(streams, profile, config)
         with stages.stage("mu, mu_i"):
             observability.fill(result, profile)
         with stages.stage("recording"):
-            write(result, Path(tmp) / "bench.rrd")
+            write(result, tmp / "bench.rrd")
         total = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"flight {csv} ({streams.duration / 3600:.2f} h, {len(streams.imu.t)} IMU steps)")
-    print(f"  {'stage':<22} {'time':>9}  {'peak RSS so far':>15}")
-    for name, secs in stages.timings.items():
-        print(f"  {name:<22} {secs:7.2f} s  {stages.peak_mb[name]:12.0f} MB")
-    print(f"  {'end to end':<22} {total:7.2f} s  ({streams.duration / total:.0f}x real time)")
-    print(f"  peak resident memory   {peak_mb:7.0f} MB")
+    return {
+        "flight": csv.name,
+        "hours": streams.duration / 3600.0,
+        "imu_steps": len(streams.imu.t),
+        "filter_steps": len(result.t),
+        "imports_s": imports_s,
+        "stages": {k: (v, stages.peak_mb[k]) for k, v in stages.timings.items()},
+        "total_s": total,
+        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def in_child(args: list[str]) -> tuple[float, float, str]:
+    """Run a command; its wall time (s), its own peak resident memory (MB) and its stdout."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=ROOT)
+    out = proc.stdout.read().decode()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"benchmark command failed: {' '.join(map(str, args))}")
+    return wall, usage.ru_maxrss / 1024, out
+
+
+def flight_in_child(spec: list[str]) -> dict:
+    return json.loads(in_child([sys.executable, __file__, "--child", *spec])[2])
+
+
+def cli(tmp: Path, *args: str) -> tuple[float, float]:
+    return in_child([sys.executable, "-m", "replay.cli", *args])[:2]
+
+
+def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> None:
+    """The stage table (time, peak memory so far; long-haul over bundled), then the commands
+    and the targets."""
+    two = len(flights) > 1
+
+    def row(name: str, cells: list[str], ratio: str = "") -> None:
+        print(f"{name:<22}" + "".join(f"{c:>26}" for c in cells) + (f"{ratio:>9}" if two else ""))
+
+    def ratio(a: float, b: float) -> str:
+        return f"{b / a:.2f}x" if two and a > 0 else ""
+
+    print(
+        f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}, numpy {np.__version__}"
+    )
+    row("stage", [f"{f['flight']} ({f['hours']:.2f} h)" for f in flights], "ratio")
+    row("imports (start-up)", [f"{f['imports_s']:.2f} s" for f in flights])
+    for name in flights[0]["stages"]:
+        cells = [f["stages"][name] for f in flights]
+        row(name, [f"{s:.2f} s {mb:6.0f} MB" for s, mb in cells], ratio(cells[0][0], cells[-1][0]))
+    totals = [f["total_s"] for f in flights]
+    row("end to end", [f"{t:.2f} s" for t in totals], ratio(totals[0], totals[-1]))
+    row("x real time", [f"{f['hours'] * 3600 / f['total_s']:.0f}" for f in flights])
+    row("peak resident memory", [f"{f['peak_mb']:.0f} MB" for f in flights])
+    for name, (wall, mb) in commands.items():
+        print(f"{name:<40} {wall:7.2f} s wall {mb:6.0f} MB peak")
+    checks = []
+    if "replay run (ingest)" in commands:
+        wall, mb = commands["replay run (ingest)"]
+        checks += [("replay run, s", wall, "run_s"), ("replay run, GB", mb / 1024, "run_gb")]
+    if two:
+        checks += [
+            ("long-haul / bundled time", totals[-1] / totals[0], "ratio"),
+            ("long-haul peak, GB", flights[-1]["peak_mb"] / 1024, "long_gb"),
+        ]
+    if "replay observability" in commands:
+        checks.append(("observability, s", commands["replay observability"][0], "observability_s"))
+    for name, value, key in checks:
+        verdict = "met" if value <= TARGETS[key] else "NOT MET"
+        print(f"target: {name:<28} {value:7.2f} <= {TARGETS[key]:5.1f}  {verdict}")
+
+
+def main(argv: list[str]) -> None:
+    sys.path.insert(0, str(ROOT))
+    if argv and argv[0] == "--child":  # one flight, printed as JSON for the parent
+        with tempfile.TemporaryDirectory() as tmp:
+            csv = Path(argv[1]) if argv[1] != "--long-haul" else None
+            if csv is None:
+                csv = long_haul(float(argv[2]), Path(tmp) / f"long-haul-{float(argv[2]):g}h.csv")
+            print(json.dumps(bench_flight(csv, Path(tmp))))
+        return
+    if "--flight" in argv:
+        specs = [[argv[argv.index("--flight") + 1]]]
+    elif "--long-haul" in argv:
+        specs = [["--long-haul", argv[argv.index("--long-haul") + 1]]]
+    else:
+        specs = [[str(ROOT / "il96.csv")], ["--long-haul", str(LONG_HAUL_H)]]
+    flights = [flight_in_child(spec) for spec in specs]
+    commands: dict[str, tuple[float, float]] = {}
+    if len(specs) > 1 or "--all" in argv:
+        with tempfile.TemporaryDirectory() as tmp:
+            csv = Path(tmp) / "il96.csv"
+            shutil.copy(ROOT / "il96.csv", csv)
+            run = ("run", str(csv), "--outage", OUTAGE)
+            commands["replay run (ingest)"] = cli(Path(tmp), *run)
+            commands["replay run (MCAP reused)"] = cli(Path(tmp), *run, "--force")
+            if "--all" in argv:
+                obs = Path(tmp) / "obs.csv"
+                commands["replay observability"] = cli(Path(tmp), "observability", "-o", str(obs))
+                commands["replay compare --runs 20"] = cli(
+                    Path(tmp), "compare", str(csv), "--outage", OUTAGE, "--runs", "20"
+                )
+    report(flights, commands)
 
 
 if __name__ == "__main__":

@@ -191,7 +191,8 @@ def build_streams(
     with ctx:
         traj = fit_motion(tel, settings, report)
     truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages)
-    gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
+    with stages.stage("GNSS synthesis", 1) if stages else _null_stage():
+        gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
     report.steps = len(imu.t)
     metadata = {
         "run": {
