@@ -144,7 +144,7 @@ def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> Non
     two = len(flights) > 1
 
     def row(name: str, cells: list[str], ratio: str = "") -> None:
-        print(f"{name:<22}" + "".join(f"{c:>26}" for c in cells) + (f"{ratio:>9}" if two else ""))
+        print(f"{name:<22}" + "".join(f"{c:>28}" for c in cells) + (f"{ratio:>9}" if two else ""))
 
     def ratio(a: float, b: float) -> str:
         return f"{b / a:.2f}x" if two and a > 0 else ""

@@ -12,7 +12,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-console = Console(stderr=True)
+#: written to a file or a pipe, rich would assume 80 columns and cut numbers to "284…"
+console = Console(stderr=True, width=None if sys.stderr.isatty() else 200)
 
 
 class Stages:
