@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from fusion import earth
 from fusion.error_model import sensor_error_jacobian
-from fusion.rotation import mat2euler
+from fusion.rotation import mat2euler, wrap_pi
 from ingest.streams import GnssStream
 
 #: a record is stationary while the 10 s mean GNSS ground speed stays below this
@@ -101,7 +101,7 @@ def align(
             args_p = (d, np.zeros(3)) if sensor == "f" else (np.zeros(3), d)
             args_m = (-d, np.zeros(3)) if sensor == "f" else (np.zeros(3), -d)
             diff = euler_of(*args_p) - euler_of(*args_m)
-            diff[0] = np.angle(np.exp(1j * diff[0]))
+            diff[0] = wrap_pi(diff[0])
             cols.append(diff / (2 * _FD_STEP))
         return np.stack(cols, axis=1)
 

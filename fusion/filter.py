@@ -17,7 +17,6 @@ Each filter step (method section 1):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,7 +27,7 @@ from fusion.alignment import align, stationary_end
 from fusion.error_model import Linearisation, discretise, system_matrix_fast
 from fusion.kalman import correct, nis, predict
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
-from fusion.rotation import euler2mat, euler2mat_derivatives, mat2euler
+from fusion.rotation import euler2mat, euler2mat_derivatives, mat2euler, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from ingest.imu import Profile, error_matrix
@@ -119,11 +118,6 @@ def flight_events(streams: Streams) -> list[Event]:
     return events
 
 
-def _wrap(angle):
-    """An angle difference (float or array) into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _instrument_sigmas(profile: Profile, layout: Layout) -> NDArray:
     sig = profile.sigmas() | {"baro_bias": np.array([profile.baro_bias])}
     return np.concatenate([sig[b] for b in layout.instrument_blocks])
@@ -210,7 +204,7 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
             ]
         )
         truth_euler = tr.euler[k0]
-        d_psi = np.angle(np.exp(1j * (al.euler[0] - truth_euler[0])))
+        d_psi = wrap_pi(al.euler[0] - truth_euler[0])
         info = {
             "alignment_s": float(tr.t[k0] - tr.t[0]),
             "heading_error_rad": float(d_psi),
@@ -440,12 +434,12 @@ def run_filter(
 def _sins_error(ins: NavSeries, truth: NavSeries) -> NDArray:
     """The SINS navigation error (INS - truth) in state units, (S, 9)."""
     e = np.empty((len(ins.t), 9))
-    e[:, 0] = _wrap(ins.lon - truth.lon)
+    e[:, 0] = wrap_pi(ins.lon - truth.lon)
     e[:, 1] = ins.lat - truth.lat
     e[:, 2] = ins.h - truth.h
     e[:, 3:6] = ins.v_n - truth.v_n
     e[:, 6:9] = ins.euler - truth.euler
-    e[:, 6] = _wrap(e[:, 6])
+    e[:, 6] = wrap_pi(e[:, 6])
     return e
 
 
@@ -529,7 +523,7 @@ def _loop_numpy(streams, profile, config, su: _Setup, p0, rec: _Records, progres
             z = np.empty(6)
             z[0] = (pos_a[0] - g.lat[j]) * rm
             z[1] = pos_a[2] - g.h[j]
-            z[2] = _wrap(pos_a[1] - g.lon[j]) * rn_c
+            z[2] = wrap_pi(pos_a[1] - g.lon[j]) * rn_c
             z[3:6] = vel_a - g.v_n[j]
             r = np.diag(np.concatenate([g.sigma_pos[j], g.sigma_vel[j]]) ** 2) * su.r_factor
             x, p, nu, s_cov = correct(x, p, z, h_mat, r)

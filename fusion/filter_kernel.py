@@ -81,7 +81,10 @@ def _mat2euler(c, out):
 
 @numba.njit(cache=True)
 def _wrap(a):
-    return (a + np.pi) % _TWO_PI - np.pi
+    """:func:`fusion.rotation.wrap_pi` of one angle."""
+    if -np.pi < a <= np.pi:
+        return a
+    return np.pi - (np.pi - a) % _TWO_PI
 
 
 @numba.njit(cache=True)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
+from fusion.rotation import wrap_pi
 from fusion.states import Layout
 
 
@@ -35,7 +36,7 @@ def nav_error(est: NavSeries, truth: NavSeries) -> dict[str, NDArray]:
     ``attitude`` (S, 3) rad (heading wrapped to [-pi, pi)), ``radial`` (S,) horizontal m.
     """
     m, n = earth.principal_radii(truth.lat)
-    dlon = np.angle(np.exp(1j * (est.lon - truth.lon)))
+    dlon = wrap_pi(est.lon - truth.lon)
     pos = np.stack(
         [
             (est.lat - truth.lat) * (m + truth.h),
@@ -45,7 +46,7 @@ def nav_error(est: NavSeries, truth: NavSeries) -> dict[str, NDArray]:
         axis=-1,
     )
     att = est.euler - truth.euler
-    att[:, 0] = np.angle(np.exp(1j * att[:, 0]))
+    att[:, 0] = wrap_pi(att[:, 0])
     return {
         "position": pos,
         "velocity": est.v_n - truth.v_n,

@@ -13,6 +13,22 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+def wrap_pi(angle: ArrayLike) -> NDArray:
+    """Angles (rad) into (-pi, pi]; angles already inside come back bit for bit (a longitude
+    or a heading difference; the antimeridian and +-pi map to +pi)."""
+    a = np.asarray(angle, dtype=float)
+    inside = (a > -np.pi) & (a <= np.pi)
+    return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+
+
+def wrap_2pi(angle: ArrayLike) -> NDArray:
+    """Angles (rad) into [0, 2 pi) (a heading); angles already inside come back bit for bit."""
+    a = np.asarray(angle, dtype=float)
+    out = np.where((a >= 0.0) & (a < 2.0 * np.pi), a, np.mod(a, 2.0 * np.pi))
+    # mod rounds a tiny negative angle up to 2 pi itself, which is outside the range.
+    return np.where(out >= 2.0 * np.pi, 0.0, out)
+
+
 def skew(v: ArrayLike) -> NDArray:
     """Cross-product matrix ``[v x]`` so that ``skew(a) @ b == cross(a, b)``; shape (..., 3, 3)."""
     v = np.asarray(v, dtype=float)

@@ -58,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion.result import NavSeries, RunResult
+from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS, Layout
 
 
@@ -184,7 +185,7 @@ def _apply(nav: NavSeries, dx: NDArray, layout: Layout) -> NavSeries:
     return NavSeries(
         nav.t,
         nav.lat - pos[:, 1],
-        np.angle(np.exp(1j * (nav.lon - pos[:, 0]))),
+        wrap_pi(nav.lon - pos[:, 0]),
         nav.h - pos[:, 2],
         nav.v_n - dx[:, layout.index["velocity"]],
         euler,

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.rotation import euler2mat, euler_rate_to_body_rate
+from fusion.rotation import euler2mat, euler_rate_to_body_rate, wrap_pi
 from ingest.imu import Profile
 from ingest.streams import BaroStream, GnssStream
 from ingest.trajectory import Trajectory
@@ -47,7 +47,7 @@ def simulate_gnss(
     gnss = GnssStream(
         t=t,
         lat=lat,
-        lon=np.angle(np.exp(1j * lon)),
+        lon=wrap_pi(lon),
         h=h,
         v_n=v,
         sigma_pos=np.broadcast_to(profile.gnss_sigma_pos, (len(t), 3)).copy(),

@@ -55,6 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
+from fusion.rotation import wrap_pi
 
 # --- defaults -----------------------------------------------------------------------------------
 
@@ -251,7 +252,7 @@ def _sample(
     pos = np.concatenate([before, after]) if n_margin else after
     e = np.array(euler(t), dtype=float)
     e[:, 0] = np.mod(e[:, 0], 2.0 * np.pi)
-    lon = np.angle(np.exp(1j * pos[:, 0]))
+    lon = wrap_pi(pos[:, 0])
     v_n = np.array(velocity(t), dtype=float)
     return MotionSamples(t, pos[:, 1].copy(), lon, pos[:, 2].copy(), e, v_n)
 

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 import replay
 from fusion import earth
+from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, Profile, draw_errors, load_profile
@@ -91,7 +92,7 @@ def fit_motion(tel: Telemetry, settings: FitSettings, report: IngestReport) -> T
     traj = fit_trajectory(tel.t, tel.lat, tel.lon, tel.h, euler, tel.v_n, settings)
     mo = traj.at(tel.t)
     m, n = earth.principal_radii(tel.lat)
-    d_lon = np.angle(np.exp(1j * (mo.lon - tel.lon)))
+    d_lon = wrap_pi(mo.lon - tel.lon)
     report.residual_rms["position_nhe_m"] = _rms(
         np.stack(
             [(mo.lat - tel.lat) * (m + tel.h), mo.h - tel.h, d_lon * (n + tel.h) * np.cos(tel.lat)],
@@ -101,7 +102,7 @@ def fit_motion(tel: Telemetry, settings: FitSettings, report: IngestReport) -> T
     if tel.v_n is not None:
         report.residual_rms["velocity_nhe_mps"] = _rms(mo.v_n - tel.v_n)
     d_att = mo.euler - euler
-    d_att[:, 0] = np.angle(np.exp(1j * d_att[:, 0]))
+    d_att[:, 0] = wrap_pi(d_att[:, 0])
     report.residual_rms["attitude_rad"] = _rms(d_att)
     if tel.f_b is not None or tel.w_b is not None:
         f_b, w_b = mo.sensed()

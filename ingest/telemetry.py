@@ -100,6 +100,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from fusion import earth
+from fusion.rotation import wrap_2pi, wrap_pi
 from fusion.units import FACTORS, STANDARD_GRAVITY
 from ingest import frames
 from replay.errors import InputError
@@ -1031,26 +1032,11 @@ def _is_number(s: str) -> bool:
     return True
 
 
-def _wrap_pi(a: NDArray) -> NDArray:
-    """Angle wrapped to (-pi, pi]; angles already inside are returned bit for bit."""
-    a = np.asarray(a, dtype=float)
-    inside = (a > -np.pi) & (a <= np.pi)
-    return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
-
-
-def _wrap_2pi(a: NDArray) -> NDArray:
-    """Angle wrapped to [0, 2 pi); angles already inside are returned bit for bit."""
-    a = np.asarray(a, dtype=float)
-    out = np.where((a >= 0.0) & (a < 2.0 * np.pi), a, np.mod(a, 2.0 * np.pi))
-    # mod rounds a tiny negative angle up to 2 pi itself, which is outside the range.
-    return np.where(out >= 2.0 * np.pi, 0.0, out)
-
-
 def _steps(t: NDArray, lat: NDArray, lon: NDArray, h: NDArray):
     """North and east displacement of each step (m, local flat-Earth) and its duration (s)."""
     m, n = earth.principal_radii(lat[:-1])
     d_n = np.diff(lat) * (m + h[:-1])
-    d_e = _wrap_pi(np.diff(lon)) * (n + h[:-1]) * np.cos(lat[:-1])
+    d_e = wrap_pi(np.diff(lon)) * (n + h[:-1]) * np.cos(lat[:-1])
     return d_n, d_e, np.diff(t)
 
 
@@ -1090,7 +1076,7 @@ def _track(t, lat, lon, h, v_n) -> tuple[NDArray, NDArray]:
 
 
 def _median_angle_diff(a: NDArray, b: NDArray) -> float:
-    return float(np.median(np.abs(_wrap_pi(a - b))))
+    return float(np.median(np.abs(wrap_pi(a - b))))
 
 
 def read_telemetry(
@@ -1225,7 +1211,7 @@ def read_telemetry(
                 where=where,
             )
         _check_heading_unit(r, t, lat, lon, h, v_n, raw("heading_deg"))
-        euler = np.column_stack([_wrap_2pi(psi), theta, _wrap_pi(gamma)])
+        euler = np.column_stack([wrap_2pi(psi), theta, wrap_pi(gamma)])
 
     f_b = w_b = None
     if "specific force" in groups:
@@ -1264,7 +1250,7 @@ def read_telemetry(
         t=t,
         t0=t0,
         lat=lat,
-        lon=_wrap_pi(lon),
+        lon=wrap_pi(lon),
         h=h,
         v_n=v_n,
         euler=euler,

@@ -34,6 +34,7 @@ from scipy.interpolate import BSpline, PPoly
 from scipy.sparse.linalg import spsolve
 
 from fusion import earth
+from fusion.rotation import wrap_pi
 from ingest.kinematics import body_kinematics
 
 DEGREE = 5
@@ -223,7 +224,8 @@ def _navigation_kernel(coef, x0, step, t, out):
             lat, lon, h = val[0, 0], val[1, 0], val[2, 0]
             m, n = _radii(lat)
             out[k, 0] = lat
-            out[k, 1] = np.arctan2(np.sin(lon), np.cos(lon))
+            # fusion.rotation.wrap_pi, one angle
+            out[k, 1] = lon if -np.pi < lon <= np.pi else np.pi - (np.pi - lon) % (2.0 * np.pi)
             out[k, 2] = h
             out[k, 3] = (m + h) * val[0, 1]
             out[k, 4] = val[2, 1]
@@ -333,7 +335,7 @@ class Trajectory:
         euler = np.stack([a[0] for a in att], axis=-1)
         euler_rate = np.stack([a[1] for a in att], axis=-1)
         euler[..., 0] = np.mod(euler[..., 0], 2.0 * np.pi)
-        return MotionSample(t, lat, np.angle(np.exp(1j * lon)), h, v_n, vdot_n, euler, euler_rate)
+        return MotionSample(t, lat, wrap_pi(lon), h, v_n, vdot_n, euler, euler_rate)
 
     def navigation(self, t: NDArray) -> NDArray:
         """(N, 9) [lat, lon, h, v_n, euler] at times ``t`` (N,) by the compiled kernel: the

@@ -113,6 +113,7 @@ from numpy.typing import NDArray
 
 import replay
 from fusion import earth
+from fusion.rotation import wrap_pi
 from fusion.units import STANDARD_GRAVITY
 from ingest import frames
 from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
@@ -291,7 +292,7 @@ def local_to_geodetic(
         ref_lon + np.arctan2(y * sin_c, c * c0 * cos_c - x * s0 * sin_c),
         ref_lon,
     )
-    return lat, np.angle(np.exp(1j * lon))
+    return lat, wrap_pi(lon)
 
 
 def geodetic_to_local(
@@ -665,7 +666,7 @@ def _gnss_arrays(path, where, t, lat_deg, lon_deg, h, v_ned, sig_h, sig_v, sig_v
     return (
         t,
         np.radians(lat_deg),
-        np.angle(np.exp(1j * np.radians(lon_deg))),
+        wrap_pi(np.radians(lon_deg)),
         h,
         frames.ned2nhe(v_ned),
         sigma_pos,
@@ -996,7 +997,7 @@ def _reference(log: RawLog, grid: NDArray) -> TruthStream:
     if log.ref_pos is not None:
         t, la, lo, hh = log.ref_pos
         lat, h = _interp(grid, t, la), _interp(grid, t, hh)
-        lon = np.angle(np.exp(1j * _interp(grid, t, np.unwrap(lo))))
+        lon = wrap_pi(_interp(grid, t, np.unwrap(lo)))
     v_n = _interp(grid, log.ref_vel[0], log.ref_vel[1]) if log.ref_vel is not None else nan3
     euler = nan3
     if log.ref_att is not None:
@@ -1101,7 +1102,7 @@ def log_to_streams(log: RawLog, rate_hz: float = 100.0) -> tuple[Streams, list[s
     gnss = GnssStream(
         t=rel[k],
         lat=lat + v[:, 0] * shift / (m + h),
-        lon=np.angle(np.exp(1j * (lon + v[:, 2] * shift / ((n + h) * np.cos(lat))))),
+        lon=wrap_pi(lon + v[:, 2] * shift / ((n + h) * np.cos(lat))),
         h=h + v[:, 1] * shift,
         v_n=v,
         sigma_pos=log.gnss_sigma_pos[inside],
@@ -1163,9 +1164,7 @@ def log_to_streams(log: RawLog, rate_hz: float = 100.0) -> tuple[Streams, list[s
             [
                 (gnss.lat - truth.lat[k_truth]) * (mm + gnss.h),
                 gnss.h - truth.h[k_truth],
-                np.angle(np.exp(1j * (gnss.lon - truth.lon[k_truth])))
-                * (nn + gnss.h)
-                * np.cos(gnss.lat),
+                wrap_pi(gnss.lon - truth.lon[k_truth]) * (nn + gnss.h) * np.cos(gnss.lat),
             ]
         )
         med = np.nanmedian(np.abs(d), axis=0)

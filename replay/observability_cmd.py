@@ -54,6 +54,7 @@ from fusion import filter as kf
 from fusion import observability as ob
 from fusion.filter import FilterConfig, run_filter
 from fusion.result import RunResult
+from fusion.rotation import wrap_pi
 from fusion.states import Layout
 from ingest.gnss import simulate_gnss
 from ingest.imu import Profile, load_profile
@@ -902,11 +903,7 @@ def verify(
         dv += e["accel_bias"] * dt[:, None]
         pos = Strapdown(start).run(th, dv, dt).pos
         d_n = (pos[:, 0] - nominal[:, 0]) * (m + nominal[:, 2])
-        d_e = (
-            np.angle(np.exp(1j * (pos[:, 1] - nominal[:, 1])))
-            * (n + nominal[:, 2])
-            * np.cos(nominal[:, 0])
-        )
+        d_e = wrap_pi(pos[:, 1] - nominal[:, 1]) * (n + nominal[:, 2]) * np.cos(nominal[:, 0])
         errs.append(float(np.hypot(d_n, d_e).max()))
         x = ob.propagate(phi, x0[:, None])
         lins.append(float(ob.radial_error(x, mo.lat[::2], mo.h[::2], lay).max()))

@@ -1,0 +1,29 @@
+"""fusion.rotation's angle wrapping: the antimeridian, whole turns, bit-exact inside."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def test_wrap_pi_at_the_antimeridian_and_inside_bit_for_bit():
+    from fusion.rotation import wrap_2pi, wrap_pi
+
+    inside = np.array([-np.pi + 1e-15, -1.0, 0.0, 1e-300, 3.0, np.pi])
+    assert np.array_equal(wrap_pi(inside), inside)  # no rounding of what needs no wrapping
+    # the antimeridian from either side, and whole turns away
+    got = wrap_pi(np.array([-np.pi, np.pi + 1e-9, -np.pi - 1e-9, 3 * np.pi, 2 * np.pi + 0.5]))
+    np.testing.assert_allclose(got, [np.pi, -np.pi + 1e-9, np.pi - 1e-9, np.pi, 0.5], atol=1e-12)
+    assert np.all((got > -np.pi) & (got <= np.pi))
+    heading = np.array([0.0, 6.0, 2 * np.pi, -1e-20, -0.5, 7.0])
+    got = wrap_2pi(heading)
+    np.testing.assert_allclose(got, [0.0, 6.0, 0.0, 0.0, 2 * np.pi - 0.5, 7.0 - 2 * np.pi])
+    assert np.all((got >= 0.0) & (got < 2 * np.pi))
+
+
+def test_compiled_wrap_equals_wrap_pi():
+    from fusion.filter_kernel import _wrap
+    from fusion.rotation import wrap_pi
+
+    a = np.random.default_rng(3).uniform(-20.0, 20.0, 2000)
+    a = np.r_[a, np.pi, -np.pi, 0.0, 3 * np.pi]
+    assert np.array_equal([_wrap(x) for x in a], wrap_pi(a))
