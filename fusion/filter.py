@@ -82,6 +82,26 @@ class FilterConfig:
     def layout(self) -> Layout:
         return layout_for(self.states, self.baro)
 
+    @classmethod
+    def from_options(
+        cls, options, outages: tuple[tuple[float, float], ...], seed: int
+    ) -> FilterConfig:
+        """From anything that carries the filter's options by name (the command line's
+        arguments, a sweep's configuration): ``states``, ``tuning``, ``q_scale``, ``r_scale``,
+        ``p0_scale``, ``open_loop``, ``baro`` and ``smooth`` (which keeps the transitions)."""
+        return cls(
+            states=options.states,
+            tuning=options.tuning,
+            q_scale=options.q_scale,
+            r_scale=options.r_scale,
+            p0_scale=options.p0_scale,
+            open_loop=options.open_loop,
+            baro=options.baro,
+            keep_transition=options.smooth,
+            outages=outages,
+            seed=seed,
+        )
+
     def factors(self) -> tuple[float, float, float]:
         q, r = TUNINGS[self.tuning]
         return q * self.q_scale, r * self.r_scale, self.p0_scale

@@ -305,18 +305,7 @@ def cmd_run(args) -> int:
         # default outages in the longest segment; provenance from the first
         streams = max((s for s, _ in parts), key=lambda s: s.duration)
         outages = outages_from_args(streams, args.outage or [], args.outage_start or [])
-        config = FilterConfig(
-            states=args.states,
-            tuning=args.tuning,
-            q_scale=args.q_scale,
-            r_scale=args.r_scale,
-            p0_scale=args.p0_scale,
-            open_loop=args.open_loop,
-            baro=args.baro,
-            outages=outages,
-            seed=args.seed,
-            keep_transition=args.smooth,
-        )
+        config = FilterConfig.from_options(args, outages, args.seed)
         result = run_segments(parts, profile, config, stages)
         observability.fill(result, profile)
         smoothed = None

@@ -352,18 +352,7 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
             outages = (default_outage(streams, c.outage),)
         else:
             outages = ((c.outage_start, c.outage_start + c.outage),)
-    fc = FilterConfig(
-        states=c.states,
-        tuning=c.tuning,
-        q_scale=c.q_scale,
-        r_scale=c.r_scale,
-        p0_scale=c.p0_scale,
-        open_loop=c.open_loop,
-        baro=c.baro,
-        keep_transition=c.smooth,
-        outages=outages,
-        seed=run.seed,
-    )
+    fc = FilterConfig.from_options(c, outages, run.seed)
     t0, c0 = time.perf_counter(), time.thread_time()
     res = run_filter(streams, profile, fc)
     row = config_columns(run) | {
