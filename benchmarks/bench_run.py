@@ -51,8 +51,9 @@ def long_haul(hours: float, path: Path) -> Path:
     climb = 11_000.0 * (smoothstep((t - rest - ramp) / 1800.0)
                         - smoothstep((t - (total - rest - ramp - 1800.0)) / 1800.0))  # fmt: skip
     turns = np.arange(rest + 2 * HOUR, total - 2 * HOUR, 2 * HOUR)
-    heading = np.radians(80.0) + sum(np.radians(40.0 * (-1) ** i) * smoothstep((t - a) / 120.0)
-                                     for i, a in enumerate(turns))  # fmt: skip
+    heading = np.full_like(t, np.radians(80.0))  # a flight too short for turns keeps it
+    for i, a in enumerate(turns):
+        heading += np.radians(40.0 * (-1) ** i) * smoothstep((t - a) / 120.0)
     vu = np.gradient(climb, t)
     vn, ve = speed * np.cos(heading), speed * np.sin(heading)
     lat, lon = np.empty_like(t), np.empty_like(t)
