@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -290,12 +289,13 @@ def test_semicolon_delimiter(tmp_path):
     np.testing.assert_array_equal(tel.h, df.alt_m)
 
 
-def test_ten_thousand_rows_read_fast(tmp_path):
-    path = write(tmp_path, flight(n=10_000, dt=0.1))
-    start = time.perf_counter()
-    tel = read_telemetry(path)
-    assert time.perf_counter() - start < 1.0
+def test_ten_thousand_rows_read_whole(tmp_path):
+    # how fast is the benchmark's business (benchmarks/bench_run.py, "CSV read")
+    df = flight(n=10_000, dt=0.1)
+    tel = read_telemetry(write(tmp_path, df))
     assert len(tel) == 10_000
+    np.testing.assert_allclose(tel.t, df.time_s - df.time_s.iloc[0])
+    np.testing.assert_array_equal(tel.h, df.alt_m)
 
 
 @st.composite
