@@ -64,7 +64,9 @@ def parse_length(text: str) -> float:
     return parse_quantity(text, LENGTH_UNITS, "length", '"1000m" or "2km"')
 
 
-def ingest_summary(report: IngestReport) -> None:
+def ingest_summary(report: IngestReport, timings: bool = True) -> None:
+    """The closing table of an ingest; ``timings=False`` leaves the stage times to the caller's
+    own table (``replay run`` lists every stage once)."""
     rows = [
         ["duration", f"{report.duration_s:.0f} s ({report.duration_s / 3600:.2f} h)"],
         ["telemetry samples", report.samples_in],
@@ -76,7 +78,7 @@ def ingest_summary(report: IngestReport) -> None:
         rows.append([f"recorded - trajectory RMS, {k}", np.array2string(v, precision=5)])
     if report.output:
         rows.append(["output", f"{report.output} ({report.output_bytes / 1e6:.1f} MB)"])
-    for k, v in report.timings.items():
+    for k, v in report.timings.items() if timings else ():
         rows.append([f"time: {k}", f"{v:.2f} s"])
     for w in report.warnings:
         console.print(f"[yellow]warning:[/] {escape(w)}")
@@ -104,6 +106,12 @@ def load_streams(
     return parts[0]
 
 
+def cached_mcap(source: Path, imu: str, seed: int) -> Path:
+    """Where ``replay run`` keeps the MCAP of a telemetry file (``NAME-IMU-seedN.mcap`` beside
+    it; a record with gaps has one file per segment, see :func:`ingest.segments.segment_paths`)."""
+    return source.with_name(f"{source.stem}-{imu}-seed{seed}.mcap")
+
+
 def load_segments(
     source: Path,
     imu: str,
@@ -127,7 +135,7 @@ def load_segments(
             return [(read_mcap(source), None)]
     if not source.exists():
         raise InputError("the file does not exist.", "Check the path.", path=source)
-    mcap = source.with_name(f"{source.stem}-{imu}-seed{seed}.mcap")
+    mcap = cached_mcap(source, imu, seed)
     kind = detect_format(source, fmt)
     if kind != "telemetry":
         return [read_imu_log(source, kind, stages=stages)]
@@ -192,8 +200,13 @@ def run_segments(
     return result
 
 
-def run_summary(result: RunResult) -> None:
-    """The closing table of ``replay run``."""
+def run_summary(
+    result: RunResult,
+    timings: dict[str, float] | None = None,
+    outputs: dict[str, str] | None = None,
+) -> None:
+    """The closing table of ``replay run``: errors, consistency, then the wall time of each stage
+    (``timings``, s) and where the outputs went (``outputs``, name to text)."""
     for w in result.properties.get("warnings", []):
         console.print(f"[yellow]warning:[/] {escape(w)}")
     rows = []
@@ -228,15 +241,18 @@ def run_summary(result: RunResult) -> None:
                 f"eps_E/(W cos phi): {np.degrees(al['heading_error_method_rad']) * 60:.2f})",
             ]
         )
-    for k, v in result.timings.items():
+    for k, v in (timings or {}).items():
         rows.append([f"time: {k}", f"{v:.2f} s"])
-    console.print(table("run", ["", "value"], rows))
+    for k, v in (outputs or {}).items():
+        rows.append([f"output: {k}", v])
     inst = [
         [n, u, f"{t:+.4g}", f"{e:+.4g}", f"{s:.3g}"] for n, u, t, e, s in instrument_rows(result)
     ]
+    # the instrument errors first, so that the run's table (errors, times, outputs) ends it
     console.print(
         table("instrument errors at the end", ["state", "unit", "truth", "estimate", "σ"], inst)
     )
+    console.print(table("run", ["", "value"], rows))
 
 
 def _fmt(v: np.ndarray, unit: str) -> str:
@@ -307,7 +323,8 @@ def cmd_run(args) -> int:
         outages = outages_from_args(streams, args.outage or [], args.outage_start or [])
         config = FilterConfig.from_options(args, outages, args.seed)
         result = run_segments(parts, profile, config, stages)
-        observability.fill(result, profile)
+        with stages.stage("mu, mu_i", 1):
+            observability.fill(result, profile)
         smoothed = None
         if args.smooth:
             from fusion.smoother import outage_comparison, smooth
@@ -337,11 +354,20 @@ def cmd_run(args) -> int:
                 write_recording(result, smoothed, out, force=True)
             else:
                 write(result, out, force=True)
-    result.timings["total_s"] = time.perf_counter() - t_start
-    for _, report in parts:
-        if report is not None:
-            ingest_summary(report)
-    run_summary(result)
+    total = time.perf_counter() - t_start
+    reports = [report for _, report in parts if report is not None]
+    for report in reports:
+        ingest_summary(report, timings=False)
+    outputs = {}
+    if any(r.output for r in reports):
+        outputs["MCAP"] = ", ".join(_size(r.output) for r in reports if r.output)
+    elif not reports and source.suffix.lower() != ".mcap":
+        from ingest.segments import segment_paths
+
+        reused = segment_paths(cached_mcap(source, args.imu, args.seed))
+        outputs["MCAP (reused)"] = ", ".join(_size(path) for path in reused)
+    outputs["recording"] = _size(out)
+    run_summary(result, stages.timings | {"total (wall)": total}, outputs)
     if smoothed is not None:
         from fusion.smoother import summary_rows
 
@@ -349,14 +375,16 @@ def cmd_run(args) -> int:
         console.print(table("RTS smoother against the filter", ["", "filter", "smoother"], rows))
     if variants:
         compare_summary(variants)
-    console.print(
-        f"recording: {out} ({out.stat().st_size / 1e6:.1f} MB); open it with `rerun {out}`"
-    )
+    console.print(f"open the recording with `rerun {out}`")
     if args.open:
         import subprocess
 
         subprocess.Popen(["rerun", str(out)])
     return 0
+
+
+def _size(path: Path) -> str:
+    return f"{path} ({path.stat().st_size / 1e6:.1f} MB)"
 
 
 def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dict:
