@@ -249,47 +249,74 @@ def _sensed_kernel(coef, x0, step, t, f_b, w_b):
 
 @numba.njit(cache=True)
 def _sensed_range(coef, x0, step, t, f_b, w_b, start, stop):
-    """:func:`_sensed_kernel` for samples ``start .. stop - 1``: one pass per sample with no
-    temporaries; the numpy path is the reference (tests)."""
+    """:func:`_sensed_kernel` for samples ``start .. stop - 1``; the numpy path is the
+    reference (tests)."""
     val = np.empty((6, 3))
     for k in range(start, min(stop, t.shape[0])):
-        _horner(coef, x0, step, t[k], val)
-        lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
-        dlon, ddlon = val[1, 1], val[1, 2]
-        h, dh, ddh = val[2, 0], val[2, 1], val[2, 2]
-        m, n = _radii(lat)
-        dm, dn = _radii_derivative(lat)
-        cl, sl = np.cos(lat), np.sin(lat)
-        vn, vh, ve = (m + h) * dlat, dh, (n + h) * cl * dlon
-        an = (dm * dlat + dh) * dlat + (m + h) * ddlat
-        ae = (dn * dlat + dh) * cl * dlon - (n + h) * sl * dlat * dlon + (n + h) * cl * ddlon
-        wie_n, wie_h = _RATE * cl, _RATE * sl
-        wen_n, wen_h, wen_e = ve / (n + h), ve * sl / cl / (n + h), -vn / (m + h)
-        # f_n = dv/dt + (2 W_ie + w_en) x v - g_n
-        a0, a1, a2 = 2.0 * wie_n + wen_n, 2.0 * wie_h + wen_h, wen_e
-        fn = an + a1 * ve - a2 * vh
-        fh = ddh + a2 * vn - a0 * ve + _gravity(lat, h)
-        fe = ae + a0 * vh - a1 * vn
-        psi, th, ga = val[3, 0], val[4, 0], val[5, 0]
-        dpsi, dth, dga = val[3, 1], val[4, 1], val[5, 1]
-        cp, sp, ct, st, cg, sg = (
-            np.cos(psi),
-            np.sin(psi),
-            np.cos(th),
-            np.sin(th),
-            np.cos(ga),
-            np.sin(ga),
-        )
-        c00, c01, c02 = cp * ct, -cp * st * cg - sp * sg, cp * st * sg - sp * cg
-        c10, c11, c12 = st, ct * cg, -ct * sg
-        c20, c21, c22 = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
-        f_b[k, 0] = c00 * fn + c10 * fh + c20 * fe
-        f_b[k, 1] = c01 * fn + c11 * fh + c21 * fe
-        f_b[k, 2] = c02 * fn + c12 * fh + c22 * fe
-        win_n, win_h, win_e = wie_n + wen_n, wie_h + wen_h, wen_e
-        w_b[k, 0] = dga - dpsi * st + c00 * win_n + c10 * win_h + c20 * win_e
-        w_b[k, 1] = -dpsi * ct * cg + dth * sg + c01 * win_n + c11 * win_h + c21 * win_e
-        w_b[k, 2] = dpsi * ct * sg + dth * cg + c02 * win_n + c12 * win_h + c22 * win_e
+        _sensed_one(coef, x0, step, t[k], val, f_b[k], w_b[k])
+
+
+@numba.njit(cache=True, parallel=True)
+def _increments_kernel(coef, x0, step, t, nodes, weights, dtheta, dvel):
+    """Ideal increments over the steps ``[t[k], t[k+1]]`` into dtheta, dvel (K, 3) by
+    Gauss-Legendre quadrature (``nodes`` in [0, 1], ``weights``), as
+    :meth:`Trajectory.increments` computes them in numpy, in chunks of steps on all cores."""
+    n_chunks = -(-dtheta.shape[0] // SENSED_CHUNK)
+    for c in numba.prange(n_chunks):
+        val, f, w = np.empty((6, 3)), np.empty(3), np.empty(3)
+        for k in range(c * SENSED_CHUNK, min((c + 1) * SENSED_CHUNK, dtheta.shape[0])):
+            dt = t[k + 1] - t[k]
+            dtheta[k, :] = 0.0
+            dvel[k, :] = 0.0
+            for g in range(nodes.shape[0]):
+                _sensed_one(coef, x0, step, t[k] + dt * nodes[g], val, f, w)
+                wt = dt * weights[g]
+                for i in range(3):
+                    dtheta[k, i] += w[i] * wt
+                    dvel[k, i] += f[i] * wt
+
+
+@numba.njit(cache=True, inline="always")
+def _sensed_one(coef, x0, step, t, val, f, w):
+    """f_b and w_ib_b (3,) at one time ``t`` into ``f`` and ``w``, ``val`` (6, 3) scratch: one
+    pass with no temporaries."""
+    _horner(coef, x0, step, t, val)
+    lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
+    dlon, ddlon = val[1, 1], val[1, 2]
+    h, dh, ddh = val[2, 0], val[2, 1], val[2, 2]
+    m, n = _radii(lat)
+    dm, dn = _radii_derivative(lat)
+    cl, sl = np.cos(lat), np.sin(lat)
+    vn, vh, ve = (m + h) * dlat, dh, (n + h) * cl * dlon
+    an = (dm * dlat + dh) * dlat + (m + h) * ddlat
+    ae = (dn * dlat + dh) * cl * dlon - (n + h) * sl * dlat * dlon + (n + h) * cl * ddlon
+    wie_n, wie_h = _RATE * cl, _RATE * sl
+    wen_n, wen_h, wen_e = ve / (n + h), ve * sl / cl / (n + h), -vn / (m + h)
+    # f_n = dv/dt + (2 W_ie + w_en) x v - g_n
+    a0, a1, a2 = 2.0 * wie_n + wen_n, 2.0 * wie_h + wen_h, wen_e
+    fn = an + a1 * ve - a2 * vh
+    fh = ddh + a2 * vn - a0 * ve + _gravity(lat, h)
+    fe = ae + a0 * vh - a1 * vn
+    psi, th, ga = val[3, 0], val[4, 0], val[5, 0]
+    dpsi, dth, dga = val[3, 1], val[4, 1], val[5, 1]
+    cp, sp, ct, st, cg, sg = (
+        np.cos(psi),
+        np.sin(psi),
+        np.cos(th),
+        np.sin(th),
+        np.cos(ga),
+        np.sin(ga),
+    )
+    c00, c01, c02 = cp * ct, -cp * st * cg - sp * sg, cp * st * sg - sp * cg
+    c10, c11, c12 = st, ct * cg, -ct * sg
+    c20, c21, c22 = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
+    f[0] = c00 * fn + c10 * fh + c20 * fe
+    f[1] = c01 * fn + c11 * fh + c21 * fe
+    f[2] = c02 * fn + c12 * fh + c22 * fe
+    win_n, win_h, win_e = wie_n + wen_n, wie_h + wen_h, wen_e
+    w[0] = dga - dpsi * st + c00 * win_n + c10 * win_h + c20 * win_e
+    w[1] = -dpsi * ct * cg + dth * sg + c01 * win_n + c11 * win_h + c21 * win_e
+    w[2] = dpsi * ct * sg + dth * cg + c02 * win_n + c12 * win_h + c22 * win_e
 
 
 @dataclass
@@ -347,19 +374,19 @@ class Trajectory:
         return out
 
     def increments(self, t: NDArray) -> tuple[NDArray, NDArray]:
-        """Ideal IMU increments over the steps ``[t[k], t[k+1]]``.
+        """Ideal IMU increments over the steps ``[t[k], t[k+1]]`` (t (K + 1,) s): the sensed
+        outputs integrated by two-point Gauss-Legendre quadrature, in the compiled kernel
+        (``tests/test_trajectory.py`` holds the numpy reference).
 
         Returns
         -------
         dtheta : (K, 3) rad, the integral of w_ib_b; dvel : (K, 3) m/s, the integral of f_b
         """
-        t = np.asarray(t, dtype=float)
-        dt = np.diff(t)
-        nodes = (t[:-1, None] + dt[:, None] * GAUSS_NODES[None, :]).ravel()
-        f_b, w_b = self.sensed(nodes)
-        wts = (dt[:, None] * GAUSS_WEIGHTS[None, :])[..., None]
-        shape = (len(dt), len(GAUSS_NODES), 3)
-        return np.sum(w_b.reshape(shape) * wts, axis=1), np.sum(f_b.reshape(shape) * wts, axis=1)
+        t = np.ascontiguousarray(t, dtype=float)
+        dtheta, dvel = np.empty((len(t) - 1, 3)), np.empty((len(t) - 1, 3))
+        p = self._poly["lat"]
+        _increments_kernel(self._coef, p.x0, p.step, t, GAUSS_NODES, GAUSS_WEIGHTS, dtheta, dvel)
+        return dtheta, dvel
 
     def sensed(self, t: NDArray) -> tuple[NDArray, NDArray]:
         """Specific force f_b (m/s^2) and absolute rate w_ib_b (rad/s) at times ``t`` (N,),

@@ -59,3 +59,20 @@ def test_navigation_kernel_equals_the_numpy_reference(synthetic_csv) -> None:
     np.testing.assert_allclose(nav[:, 2], mo.h, rtol=0, atol=1e-9)
     np.testing.assert_allclose(nav[:, 3:6], mo.v_n, rtol=0, atol=1e-9)
     np.testing.assert_allclose(nav[:, 6:9], mo.euler, rtol=0, atol=1e-15)
+
+
+def test_increments_kernel_equals_the_numpy_quadrature(synthetic_csv) -> None:
+    from ingest.pipeline import IngestReport, fit_motion
+    from ingest.telemetry import read_telemetry
+    from ingest.trajectory import GAUSS_NODES, GAUSS_WEIGHTS
+
+    traj = fit_motion(read_telemetry(synthetic_csv), FitSettings(), IngestReport(0, 0, 0))
+    t = np.linspace(traj.span[0], traj.span[1], 40_001)  # several kernel chunks
+    dt = np.diff(t)
+    nodes = (t[:-1, None] + dt[:, None] * GAUSS_NODES[None, :]).ravel()
+    f_b, w_b = traj.at(nodes).sensed()
+    wts = (dt[:, None] * GAUSS_WEIGHTS[None, :])[..., None]
+    shape = (len(dt), len(GAUSS_NODES), 3)
+    dtheta, dvel = traj.increments(t)
+    np.testing.assert_allclose(dtheta, np.sum(w_b.reshape(shape) * wts, 1), rtol=0, atol=1e-17)
+    np.testing.assert_allclose(dvel, np.sum(f_b.reshape(shape) * wts, 1), rtol=0, atol=1e-13)
