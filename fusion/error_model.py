@@ -46,6 +46,7 @@ from fusion.rotation import (
     body_rate_to_euler_rate_derivatives,
     euler2mat,
     euler2mat_derivatives,
+    euler2mat_into,
     skew,
 )
 from fusion.states import LAYOUT_33, LAYOUT_ALL, Layout
@@ -198,17 +199,10 @@ _gravity_derivative = numba.njit(cache=True)(earth.normal_gravity_derivative)
 @numba.njit(cache=True)
 def _euler_blocks(psi, th, ga, c, dc, e, de):
     """C_nb, dC/d(alpha_k), E and dE/d(alpha_k) (see fusion.rotation) into preallocated arrays."""
-    cp, sp, ct, st, cg, sg = (
-        np.cos(psi),
-        np.sin(psi),
-        np.cos(th),
-        np.sin(th),
-        np.cos(ga),
-        np.sin(ga),
-    )
-    c[0, 0], c[0, 1], c[0, 2] = cp * ct, -cp * st * cg - sp * sg, cp * st * sg - sp * cg
-    c[1, 0], c[1, 1], c[1, 2] = st, ct * cg, -ct * sg
-    c[2, 0], c[2, 1], c[2, 2] = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
+    euler2mat_into(psi, th, ga, c)
+    sp, cp = np.sin(psi), np.cos(psi)
+    st, ct = np.sin(th), np.cos(th)
+    sg, cg = np.sin(ga), np.cos(ga)
     # d/dpsi = -[e_H x] C; d/dtheta = [a x] C with a = (-sin psi, 0, cos psi); d/dgamma = C [e_X x]
     for j in range(3):
         dc[0, 0, j], dc[0, 1, j], dc[0, 2, j] = -c[2, j], 0.0, c[0, j]

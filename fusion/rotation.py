@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -59,6 +60,16 @@ def euler2mat(euler: ArrayLike) -> NDArray:
     c[..., 2, 1] = cp * sg - sp * st * cg
     c[..., 2, 2] = sp * st * sg + cp * cg
     return c
+
+
+@numba.njit(cache=True, inline="always")
+def euler2mat_into(psi: float, theta: float, gamma: float, out: NDArray) -> None:
+    """:func:`euler2mat` of one triple, written into ``out`` (3, 3): for the compiled kernels."""
+    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+    cg, sg = np.cos(gamma), np.sin(gamma)
+    out[0, 0], out[0, 1], out[0, 2] = cp * ct, -cp * st * cg - sp * sg, cp * st * sg - sp * cg
+    out[1, 0], out[1, 1], out[1, 2] = st, ct * cg, -ct * sg
+    out[2, 0], out[2, 1], out[2, 2] = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
 
 
 def mat2euler(c_nb: ArrayLike) -> NDArray:

@@ -34,7 +34,7 @@ from scipy.interpolate import BSpline, PPoly
 from scipy.sparse.linalg import spsolve
 
 from fusion import earth
-from fusion.rotation import wrap_pi
+from fusion.rotation import euler2mat_into, wrap_pi
 from ingest.kinematics import body_kinematics
 
 DEGREE = 5
@@ -251,9 +251,9 @@ def _sensed_kernel(coef, x0, step, t, f_b, w_b):
 def _sensed_range(coef, x0, step, t, f_b, w_b, start, stop):
     """:func:`_sensed_kernel` for samples ``start .. stop - 1``; the numpy path is the
     reference (tests)."""
-    val = np.empty((6, 3))
+    val, c = np.empty((6, 3)), np.empty((3, 3))
     for k in range(start, min(stop, t.shape[0])):
-        _sensed_one(coef, x0, step, t[k], val, f_b[k], w_b[k])
+        _sensed_one(coef, x0, step, t[k], val, c, f_b[k], w_b[k])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -263,13 +263,13 @@ def _increments_kernel(coef, x0, step, t, nodes, weights, dtheta, dvel):
     :meth:`Trajectory.increments` computes them in numpy, in chunks of steps on all cores."""
     n_chunks = -(-dtheta.shape[0] // SENSED_CHUNK)
     for c in numba.prange(n_chunks):
-        val, f, w = np.empty((6, 3)), np.empty(3), np.empty(3)
+        val, mat, f, w = np.empty((6, 3)), np.empty((3, 3)), np.empty(3), np.empty(3)
         for k in range(c * SENSED_CHUNK, min((c + 1) * SENSED_CHUNK, dtheta.shape[0])):
             dt = t[k + 1] - t[k]
             dtheta[k, :] = 0.0
             dvel[k, :] = 0.0
             for g in range(nodes.shape[0]):
-                _sensed_one(coef, x0, step, t[k] + dt * nodes[g], val, f, w)
+                _sensed_one(coef, x0, step, t[k] + dt * nodes[g], val, mat, f, w)
                 wt = dt * weights[g]
                 for i in range(3):
                     dtheta[k, i] += w[i] * wt
@@ -277,9 +277,9 @@ def _increments_kernel(coef, x0, step, t, nodes, weights, dtheta, dvel):
 
 
 @numba.njit(cache=True, inline="always")
-def _sensed_one(coef, x0, step, t, val, f, w):
-    """f_b and w_ib_b (3,) at one time ``t`` into ``f`` and ``w``, ``val`` (6, 3) scratch: one
-    pass with no temporaries."""
+def _sensed_one(coef, x0, step, t, val, c, f, w):
+    """f_b and w_ib_b (3,) at one time ``t`` into ``f`` and ``w``; ``val`` (6, 3) and ``c``
+    (3, 3) are scratch: one pass with no temporaries."""
     _horner(coef, x0, step, t, val)
     lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
     dlon, ddlon = val[1, 1], val[1, 2]
@@ -299,17 +299,11 @@ def _sensed_one(coef, x0, step, t, val, f, w):
     fe = ae + a0 * vh - a1 * vn
     psi, th, ga = val[3, 0], val[4, 0], val[5, 0]
     dpsi, dth, dga = val[3, 1], val[4, 1], val[5, 1]
-    cp, sp, ct, st, cg, sg = (
-        np.cos(psi),
-        np.sin(psi),
-        np.cos(th),
-        np.sin(th),
-        np.cos(ga),
-        np.sin(ga),
-    )
-    c00, c01, c02 = cp * ct, -cp * st * cg - sp * sg, cp * st * sg - sp * cg
-    c10, c11, c12 = st, ct * cg, -ct * sg
-    c20, c21, c22 = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
+    euler2mat_into(psi, th, ga, c)
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = (
+        c[0, 0], c[0, 1], c[0, 2], c[1, 0], c[1, 1], c[1, 2], c[2, 0], c[2, 1], c[2, 2]
+    )  # fmt: skip
+    ct, st, cg, sg = np.cos(th), np.sin(th), np.cos(ga), np.sin(ga)
     f[0] = c00 * fn + c10 * fh + c20 * fe
     f[1] = c01 * fn + c11 * fh + c21 * fe
     f[2] = c02 * fn + c12 * fh + c22 * fe
