@@ -4,6 +4,7 @@
     python benchmarks/bench_run.py --all           # also `replay observability` and `compare`
     python benchmarks/bench_run.py --flight il96.csv          # one flight only
     python benchmarks/bench_run.py --long-haul 11             # one generated flight only
+    python benchmarks/bench_run.py --repeat 3      # medians of 3 runs of each (ranges shown)
 
 Each flight runs in a process of its own, so that its peak resident memory is its own: stages
 CSV read, interpolation, IMU synthesis, GNSS synthesis, MCAP write, strapdown + filter (33
@@ -119,6 +120,26 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
     }
 
 
+def median_run(runs: list[dict]) -> dict:
+    """One flight's figures over repeated runs: median times, largest peaks, and the spread of
+    the end-to-end time (``total_range_s``)."""
+    out = dict(runs[0])
+    out["imports_s"] = float(np.median([r["imports_s"] for r in runs]))
+    out["stages"] = {
+        name: (
+            float(np.median([r["stages"][name][0] for r in runs])),
+            max(r["stages"][name][1] for r in runs),
+        )
+        for name in runs[0]["stages"]
+    }
+    totals = [r["total_s"] for r in runs]
+    out["total_s"] = float(np.median(totals))
+    out["total_range_s"] = (min(totals), max(totals))
+    out["peak_mb"] = max(r["peak_mb"] for r in runs)
+    out["runs"] = len(runs)
+    return out
+
+
 def in_child(args: list[str]) -> tuple[float, float, str]:
     """Run a command; its wall time (s), its own peak resident memory (MB) and its stdout."""
     t0 = time.perf_counter()
@@ -140,8 +161,8 @@ def cli(tmp: Path, *args: str) -> tuple[float, float]:
 
 
 def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> None:
-    """The stage table (time, peak memory so far; long-haul over bundled), then the commands
-    and the targets."""
+    """The stage table (time, peak memory so far; long-haul over bundled; medians over repeated
+    runs), then the commands and the targets."""
     two = len(flights) > 1
 
     def row(name: str, cells: list[str], ratio: str = "") -> None:
@@ -160,6 +181,9 @@ def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> Non
         row(name, [f"{s:.2f} s {mb:6.0f} MB" for s, mb in cells], ratio(cells[0][0], cells[-1][0]))
     totals = [f["total_s"] for f in flights]
     row("end to end", [f"{t:.2f} s" for t in totals], ratio(totals[0], totals[-1]))
+    if flights[0]["runs"] > 1:
+        lo_hi = [f["total_range_s"] for f in flights]
+        row(f"  range, {flights[0]['runs']} runs", [f"{a:.2f}-{b:.2f} s" for a, b in lo_hi])
     row("x real time", [f"{f['hours'] * 3600 / f['total_s']:.0f}" for f in flights])
     row("peak resident memory", [f"{f['peak_mb']:.0f} MB" for f in flights])
     for name, (wall, mb) in commands.items():
@@ -195,15 +219,24 @@ def main(argv: list[str]) -> None:
         specs = [["--long-haul", argv[argv.index("--long-haul") + 1]]]
     else:
         specs = [[str(ROOT / "il96.csv")], ["--long-haul", str(LONG_HAUL_H)]]
-    flights = [flight_in_child(spec) for spec in specs]
+    repeat = int(argv[argv.index("--repeat") + 1]) if "--repeat" in argv else 1
+    # the flights take turns, so that a slow spell of the machine does not favour one
+    runs = [[flight_in_child(spec) for spec in specs] for _ in range(repeat)]
+    flights = [median_run([r[i] for r in runs]) for i in range(len(specs))]
     commands: dict[str, tuple[float, float]] = {}
     if len(specs) > 1 or "--all" in argv:
         with tempfile.TemporaryDirectory() as tmp:
             csv = Path(tmp) / "il96.csv"
             shutil.copy(ROOT / "il96.csv", csv)
             run = ("run", str(csv), "--outage", OUTAGE)
-            commands["replay run (ingest)"] = cli(Path(tmp), *run)
-            commands["replay run (MCAP reused)"] = cli(Path(tmp), *run, "--force")
+            fresh, reused = [], []
+            for _ in range(repeat):
+                for mcap in Path(tmp).glob("*.mcap"):
+                    mcap.unlink()  # each first run ingests
+                fresh.append(cli(Path(tmp), *run, "--force"))
+                reused.append(cli(Path(tmp), *run, "--force"))
+            commands["replay run (ingest)"] = tuple(np.median(fresh, axis=0))
+            commands["replay run (MCAP reused)"] = tuple(np.median(reused, axis=0))
             if "--all" in argv:
                 obs = Path(tmp) / "obs.csv"
                 commands["replay observability"] = cli(Path(tmp), "observability", "-o", str(obs))
