@@ -17,17 +17,19 @@ Each filter step (method section 1):
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.alignment import align, stationary_end
+from fusion.alignment import Alignment, align, stationary_end
 from fusion.error_model import Linearisation, discretise, system_matrix_fast
 from fusion.kalman import correct, nis, predict
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
-from fusion.rotation import euler2mat, euler2mat_derivatives, mat2euler, wrap_pi
+from fusion.rotation import euler2mat, euler2mat_derivatives, mat2euler, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from ingest.imu import Profile, error_matrix
@@ -153,6 +155,33 @@ def _process_noise(profile: Profile, layout: Layout, q_factor: float) -> tuple[N
     return qc * q_factor, q_states * q_factor
 
 
+def gyrocompass_bound(profile: Profile, lat: float) -> float:
+    """The method's heading error of gyrocompassing, eps_E / (W cos phi), for the profile's
+    1-sigma gyro drift at latitude ``lat`` (rad); rad."""
+    return float(np.max(profile.sigmas()["gyro_bias"]) / (earth.RATE * np.cos(lat)))
+
+
+def _heading_from_record(al: Alignment, psi_recorded: float, profile: Profile, seed: int):
+    """Levelling only: the recorded heading, off by a draw of the profile's initial heading
+    uncertainty (as an airborne start), with that variance and no correlation with the gyro."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 2]))
+    euler = np.array([psi_recorded + rng.normal(0.0, profile.initial_heading), *al.euler[1:]])
+    euler[0] = wrap_2pi(euler[0])
+    noise = al.noise_cov.copy()
+    noise[0, :] = noise[:, 0] = 0.0
+    noise[0, 0] = profile.initial_heading**2
+    d_gyro, d_accel = al.d_euler_d_gyro.copy(), al.d_euler_d_accel.copy()
+    d_gyro[0], d_accel[0] = 0.0, 0.0
+    return dataclasses.replace(
+        al,
+        c_nb=euler2mat(euler),
+        euler=euler,
+        d_euler_d_gyro=d_gyro,
+        d_euler_d_accel=d_accel,
+        noise_cov=noise,
+    )
+
+
 @dataclass
 class _Init:
     state: NavState
@@ -183,6 +212,12 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
             profile.accel.random_walk,
         )
         in_win = g.t <= tr.t[k0] + 1e-9
+        # north from the gyros only when they find it better than the external heading
+        # reference the profile's [initial] heading describes (a gyro drifting 1 deg/h cannot)
+        compass_bound = gyrocompass_bound(profile, float(g.lat[in_win].mean()))
+        compassing = compass_bound <= profile.initial_heading
+        if not compassing:
+            al = _heading_from_record(al, float(tr.euler[k0, 0]), profile, config.seed)
         m, n = earth.principal_radii(g.lat[in_win].mean())
         # the mean of the antenna fixes, moved to the IMU with the aligned attitude
         d_n = al.c_nb @ profile.lever_arm_b
@@ -234,7 +269,15 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
             "pitch_error_rad": float(al.euler[1] - truth_euler[1]),
             "roll_error_rad": float(al.euler[2] - truth_euler[2]),
         }
-        events = [Event(float(tr.t[k0]), "alignment_end", "stationary alignment complete")]
+        info["heading_source"] = "gyrocompassing" if compassing else "recorded attitude"
+        text = "stationary alignment complete"
+        if not compassing:
+            text = (
+                f"levelling complete; heading from the recorded attitude, 1σ "
+                f"{math.degrees(profile.initial_heading):.2g} deg (gyrocompassing: "
+                f"{math.degrees(compass_bound):.2g} deg)"
+            )
+        events = [Event(float(tr.t[k0]), "alignment_end", text)]
         return _Init(state, p0, k0, events, info)
     # airborne (or moving) start: the first sample, off by a draw from the initial uncertainty
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))

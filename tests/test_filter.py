@@ -138,3 +138,32 @@ def test_antenna_lever_arm_is_applied(telemetry, tmp_path) -> None:
 def test_chi2_band_matches_published_quantiles(dof, runs, lo, hi):
     got = chi2_band(dof, runs)
     np.testing.assert_allclose(got, (lo, hi), atol=1e-3 * max(1.0, hi / 100))
+
+
+def test_heading_from_gyrocompassing_or_the_record_whichever_is_better(telemetry) -> None:
+    from fusion.filter import gyrocompass_bound, initialise
+    from fusion.rotation import wrap_pi
+    from fusion.units import HOUR
+
+    lat = float(np.mean(telemetry.lat[:10]))
+    # the method's eps_E / (W cos phi): 0.01 deg/h at 51.65 deg is 0.00107 rad
+    nav = gyrocompass_bound(PROFILE, lat)
+    expected = np.radians(0.01) / HOUR / (7.292115e-5 * np.cos(lat))
+    assert nav == pytest.approx(expected, rel=1e-6)  # WGS-84 Earth rate, rad/s
+    streams = streams_for(telemetry, 0)
+    init = initialise(streams, PROFILE, FilterConfig())
+    assert init.info["alignment_s"] > 0 and init.info["heading_source"] == "gyrocompassing"
+    for name in ("tactical", "mems"):  # drift of 1 and 20 deg/h: north is out of their reach
+        profile = load_profile(name)
+        assert gyrocompass_bound(profile, lat) > profile.initial_heading
+        errors = []
+        for seed in range(40):
+            init = initialise(streams, profile, FilterConfig(seed=seed))
+            assert init.info["heading_source"] == "recorded attitude"
+            errors.append(float(wrap_pi(init.info["heading_error_rad"])))
+        layout = FilterConfig().layout
+        psi = layout.pos("attitude", "heading")
+        # the heading error is a draw of the external reference's 1-sigma, and says so in P0
+        assert 0.6 < np.std(errors) / profile.initial_heading < 1.4
+        assert init.p0[psi, psi] == pytest.approx(profile.initial_heading**2)
+        assert np.all(init.p0[psi, layout.index["gyro_bias"]] == 0.0)
