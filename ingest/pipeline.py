@@ -323,16 +323,8 @@ def columns_digest(columns: str | Path | None) -> str | None:
 
 def _refuse_outputs(source: Path, paths: list[Path], force: bool) -> None:
     """The input is never an output; existing outputs are kept unless ``force``."""
-    from replay.errors import InputError
+    from replay.atomic import refuse_existing, refuse_input_as_output
 
     for path in paths:
-        if path.resolve() == source.resolve():
-            raise InputError(
-                "the output would overwrite the input file.",
-                "Give another output name with -o.",
-                path=path,
-            )
-        if path.exists() and not force:
-            raise InputError(
-                "the output file exists already.", "Pass --force to overwrite it.", path=path
-            )
+        refuse_input_as_output(source, path)
+        refuse_existing(path, force)

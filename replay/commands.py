@@ -24,6 +24,7 @@ from fusion.summary import (
 from ingest.imu import Profile, load_profile
 from ingest.pipeline import IngestReport, ingest_segments
 from ingest.streams import Streams
+from replay.atomic import refuse_existing, refuse_input_as_output
 from replay.errors import InputError
 from replay.progress import Stages, console, table
 
@@ -307,11 +308,8 @@ def outages_from_args(streams: Streams, lengths: list[str], starts: list[str]):
 def cmd_run(args) -> int:
     source = Path(args.input)
     out = Path(args.output) if args.output else source.with_suffix(".rrd")
-    _refuse_input_as_output(source, out)
-    if out.exists() and not args.force:
-        raise InputError(
-            "the output file exists already.", "Pass --force to overwrite it.", path=out
-        )
+    refuse_input_as_output(source, out)
+    refuse_existing(out, args.force)
     profile = load_profile(args.imu)
     t_start = time.perf_counter()
     with Stages(quiet=args.quiet) as stages:
@@ -415,11 +413,8 @@ def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dic
 def cmd_ingest(args) -> int:
     source = Path(args.input)
     out = Path(args.output) if args.output else source.with_suffix(".mcap")
-    _refuse_input_as_output(source, out)
-    if out.exists() and not args.force:
-        raise InputError(
-            "the output file exists already.", "Pass --force to overwrite it.", path=out
-        )
+    refuse_input_as_output(source, out)
+    refuse_existing(out, args.force)
     t0 = time.perf_counter()
     with Stages(quiet=args.quiet) as stages:
         parts = ingest_segments(
@@ -437,16 +432,6 @@ def cmd_ingest(args) -> int:
         report.timings["total"] = time.perf_counter() - t0
         ingest_summary(report)
     return 0
-
-
-def _refuse_input_as_output(source: Path, out: Path) -> None:
-    """An output is never the input (not even with --force)."""
-    if out.resolve() == source.resolve():
-        raise InputError(
-            "the output would overwrite the input file.",
-            "Give another output name with -o; the input is never modified.",
-            path=out,
-        )
 
 
 def cmd_report(args) -> int:

@@ -68,6 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.atomic import refuse_existing
 from replay.errors import InputError
 
 #: the four variants of the method's comparison (section 8)
@@ -1256,13 +1257,6 @@ def run_sweep(
 # ---------------------------------------------------------------------------------------------
 
 
-def _check_free(path: Path, force: bool) -> None:
-    if path.exists() and not force:
-        raise InputError(
-            "the output file exists already.", "Pass --force to overwrite it.", path=path
-        )
-
-
 def _cpu_seconds(rows: list[dict]) -> float:
     """CPU seconds of the workers' threads: one ingest per (data, seed), filters (and smoother
     wall time, which is nearly all CPU)."""
@@ -1296,8 +1290,8 @@ def cmd_compare(args) -> int:
         raise InputError(f"--runs {args.runs}.", "Give at least one run.")
     csv_out = Path(args.output) if args.output else source.with_name(f"{source.stem}-compare.csv")
     rrd_out = Path(args.rrd) if args.rrd else source.with_name(f"{source.stem}-compare.rrd")
-    _check_free(csv_out, args.force)
-    _check_free(rrd_out, args.force)
+    refuse_existing(csv_out, args.force)
+    refuse_existing(rrd_out, args.force)
     outage = parse_duration(args.outage)
     start = parse_duration(args.outage_start) if args.outage_start else None
     data_imu = args.data_imu or args.imu

@@ -62,6 +62,7 @@ from ingest.motions import EDGE_MARGIN_S, MOTIONS, motion
 from ingest.pipeline import errors_metadata, synthesise
 from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.trajectory import Trajectory, fit_trajectory
+from replay.atomic import refuse_existing
 from replay.errors import InputError
 from replay.progress import Stages, console, table
 
@@ -528,10 +529,7 @@ def cmd_observability(args) -> int:
     out = Path(args.output)
     rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
     for p in (out, rrd):
-        if p.exists() and not args.force:
-            raise InputError(
-                "the output file exists already.", "Pass --force to overwrite it.", path=p
-            )
+        refuse_existing(p, args.force)
     duration = parse_duration(args.duration)
     profile = load_profile(args.imu)
     t0 = time.perf_counter()
@@ -747,10 +745,7 @@ def cmd_sensitivity(args) -> int:
     out = Path(args.output)
     rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
     for p in (out, rrd):
-        if p.exists() and not args.force:
-            raise InputError(
-                "the output file exists already.", "Pass --force to overwrite it.", path=p
-            )
+        refuse_existing(p, args.force)
     duration = parse_duration(args.duration)
     profile = load_profile(args.imu)
     flight = (
@@ -919,10 +914,7 @@ def cmd_requirements(args) -> int:
     names = motion_names(args.motions)
     profile = load_profile(args.imu)
     out = Path(args.output)
-    if out.exists() and not args.force:
-        raise InputError(
-            "the output file exists already.", "Pass --force to overwrite it.", path=out
-        )
+    refuse_existing(out, args.force)
     t0 = time.perf_counter()
     peaks: dict[str, float] = {k: 0.0 for k in ob.ERROR_KINDS}
     worst: dict[str, str] = {}
