@@ -231,15 +231,15 @@ def ingest(
     """Read ``csv``, synthesise the streams, write them to ``out`` (default: beside the input)."""
     from ingest.mcap_io import write_mcap
     from ingest.telemetry import read_telemetry
+    from replay.atomic import refuse_input_as_output
 
+    out = Path(out) if out is not None else Path(csv).with_suffix(".mcap")
+    refuse_input_as_output(csv, out)  # before any work
     stages = stages or Stages(quiet=True)
     with stages.stage("CSV read", 1):
         tel = read_telemetry(csv, columns)
     profile = load_profile(imu)
     streams, report = build_streams(tel, profile, seed, rate_hz, stages=stages)
-    out = Path(out) if out is not None else Path(csv).with_suffix(".mcap")
-    if out.resolve() == Path(csv).resolve():
-        raise ValueError("refusing to overwrite the input file")
     with stages.stage("MCAP write", 1):
         write_mcap(out, streams, telemetry_t=tel.t)
     report.output, report.output_bytes = out, out.stat().st_size
