@@ -159,12 +159,12 @@ def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArr
     g = np.zeros((L.size, 6))
     g[_ATT, 0:3] = e_mat
     g[_VEL, 3:6] = c_nb
-    keep = _keep_index(layout.blocks)
+    keep = keep_index(layout.blocks)
     return f[np.ix_(keep, keep)], g[keep]
 
 
 @functools.cache
-def _keep_index(blocks: tuple[str, ...]) -> NDArray:
+def keep_index(blocks: tuple[str, ...]) -> NDArray:
     """Indices of the states of ``blocks`` within the full layout ``L``."""
     return np.r_[tuple(np.arange(L.index[b].start, L.index[b].stop) for b in blocks)]
 
@@ -337,5 +337,5 @@ def system_matrix_fast(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[
         f,
         g,
     )
-    keep = _keep_index(layout.blocks)
+    keep = keep_index(layout.blocks)
     return f[np.ix_(keep, keep)], g[keep]

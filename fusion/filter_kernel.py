@@ -19,7 +19,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion.error_model import L, _euler_blocks, _keep_index, _system_matrix_kernel
+from fusion.error_model import L, _euler_blocks, _system_matrix_kernel, keep_index
 from fusion.states import Layout
 from fusion.strapdown import Strapdown, _integrate, _radii, _w_in
 
@@ -57,7 +57,7 @@ class KernelState:
         """The state at the first epoch: the SINS's own buffers (advanced in place), zero error
         state, covariance ``p0`` (n, n)."""
         pos, vel, c_nb, prev = sins.buffers()
-        keep = _keep_index(layout.blocks).astype(np.int64)
+        keep = keep_index(layout.blocks).astype(np.int64)
         where = np.array(
             [
                 layout.pos("position", "lon"),

@@ -107,7 +107,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.error_model import sensor_error_jacobian
+from fusion.error_model import keep_index, sensor_error_jacobian
 from fusion.rotation import (
     body_rate_to_euler_rate,
     body_rate_to_euler_rate_derivatives,
@@ -223,10 +223,6 @@ def single_threaded_blas() -> Iterator[None]:
 # --- the model, batched over steps ----------------------------------------------------------------
 
 
-def _keep(layout: Layout) -> NDArray:
-    return np.r_[tuple(np.arange(_L.index[b].start, _L.index[b].stop) for b in layout.blocks)]
-
-
 @single_threaded_blas()
 def system_matrices(
     lat: NDArray,
@@ -310,7 +306,7 @@ def system_matrices(
         f[:, att, _L.index[f"gyro_{kind}"]] = e_mat @ jw[:, :, cols]
         f[:, vel, _L.index[f"accel_{kind}"]] = c_nb @ ja[:, :, cols]
     del pos
-    keep = _keep(layout)
+    keep = keep_index(layout.blocks)
     if np.array_equal(keep, np.arange(len(keep))):  # the 33 and 15 layouts: a leading block
         return f[:, : len(keep), : len(keep)]
     return f[:, keep[:, None], keep[None, :]]
