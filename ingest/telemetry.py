@@ -1177,25 +1177,20 @@ def read_telemetry(
             v_n = frames.ned2nhe(np.column_stack([value(c) for c in VELOCITY_NED]))
         else:
             v_n = np.column_stack([value(c) for c in VELOCITY_NUE])
-        speed = np.linalg.norm(v_n, axis=1)
-        bad = speed > MAX_SPEED_MPS
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            cols = ", ".join(f"'{r.file_col[c]}'" for c in groups["velocity"])
-            speeds = [c for c in groups["velocity"] if CANONICAL[c].dimension == "speed"]
-            units = ", ".join(sorted({cmap.unit(c) for c in speeds}))
-            raise r.error(
-                f"the speed is {_fmt(speed[k])} m/s{_converted(units, 'm/s')}, more than "
-                f"any aircraft flies ({MAX_SPEED_MPS:g} m/s)"
-                + (f" ({int(bad.sum())} rows in all)." if bad.sum() > 1 else "."),
-                _unit_or_rows(
-                    bad,
-                    lines,
-                    "The unit of the velocity columns is probably wrong: declare it in the "
-                    "column map's [units] (m/s, kt, ft/min).",
-                ),
-                where=f"line {lines[k]}, columns {cols}",
-            )
+        speeds = [c for c in groups["velocity"] if CANONICAL[c].dimension == "speed"]
+        _check_magnitude(
+            r,
+            np.linalg.norm(v_n, axis=1),
+            MAX_SPEED_MPS,
+            lines,
+            "speed",
+            "m/s",
+            ", ".join(sorted({cmap.unit(c) for c in speeds})),
+            "any aircraft flies",
+            "The unit of the velocity columns is probably wrong: declare it in the "
+            "column map's [units] (m/s, kt, ft/min).",
+            "columns " + ", ".join(f"'{r.file_col[c]}'" for c in groups["velocity"]),
+        )
 
     _check_units_against_positions(r, t, lat, lon, h, v_n, raw)
 
@@ -1221,23 +1216,19 @@ def read_telemetry(
     if "angular rate" in groups:
         w_b = np.column_stack([value(c) for c in ANGULAR_RATE])
         w_b = frames.frd2xyz(w_b) if cmap.body == "frd" else w_b
-        rate = np.linalg.norm(w_b, axis=1)
-        bad = rate > MAX_RATE_RPS
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            units = ", ".join(sorted({cmap.unit(c) for c in ANGULAR_RATE}))
-            raise r.error(
-                f"the angular rate is {_fmt(rate[k])} rad/s{_converted(units, 'rad/s')}, "
-                f"more than an aircraft turns ({MAX_RATE_RPS:g} rad/s)"
-                + (f" ({int(bad.sum())} rows in all)." if bad.sum() > 1 else "."),
-                _unit_or_rows(
-                    bad,
-                    lines,
-                    'The unit is probably wrong: declare [units] wx_dps = "deg/s" (and wy_dps, '
-                    "wz_dps) in the column map.",
-                ),
-                where=f"line {lines[k]}, {r.col('wx_dps')}",
-            )
+        _check_magnitude(
+            r,
+            np.linalg.norm(w_b, axis=1),
+            MAX_RATE_RPS,
+            lines,
+            "angular rate",
+            "rad/s",
+            ", ".join(sorted({cmap.unit(c) for c in ANGULAR_RATE})),
+            "an aircraft turns",
+            'The unit is probably wrong: declare [units] wx_dps = "deg/s" (and wy_dps, '
+            "wz_dps) in the column map.",
+            r.col("wx_dps"),
+        )
 
     rows = {
         name: df[name].to_numpy(dtype=float)[keep]
@@ -1388,6 +1379,24 @@ def _check_heading_unit(r: _Reader, t, lat, lon, h, v_n, psi_raw: NDArray) -> No
             '[units] heading_deg = "deg" there to confirm it.',
             where=r.col("heading_deg"),
         )
+
+
+def _check_magnitude(
+    r, norm: NDArray, limit: float, lines: NDArray, what: str, unit: str, units: str,
+    beyond: str, hint: str, where: str,
+) -> None:  # fmt: skip
+    """Refuse rows whose ``what`` (``norm``, SI ``unit``) is beyond what an aircraft does
+    (``limit``): most often a wrong unit (``units``, as declared); ``where`` names the columns."""
+    bad = norm > limit
+    if not bad.any():
+        return
+    k = int(np.flatnonzero(bad)[0])
+    raise r.error(
+        f"the {what} is {_fmt(norm[k])} {unit}{_converted(units, unit)}, more than {beyond} "
+        f"({limit:g} {unit})" + (f" ({int(bad.sum())} rows in all)." if bad.sum() > 1 else "."),
+        _unit_or_rows(bad, lines, hint),
+        where=f"line {lines[k]}, {where}",
+    )
 
 
 def _check_specific_force(r: _Reader, f_b: NDArray, lines: NDArray) -> None:

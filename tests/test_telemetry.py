@@ -723,3 +723,11 @@ def test_heading_in_radians_while_stationary(tmp_path):
     msg = error_of(write(tmp_path, df))
     assert "column 'heading_deg'" in msg and "86 deg if radians" in msg
     read_telemetry(write(tmp_path, df.iloc[:300], "short.csv"))  # too short to tell: accepted
+
+
+def test_speed_beyond_any_aircraft_refused(tmp_path):
+    df = flight()
+    df.loc[5, "vn_mps"] = 3000.0  # one row, e.g. a value in ft/min that slipped into m/s
+    msg = error_of(write(tmp_path, df))
+    assert "the speed is 3000.6" in msg and "m/s, more than any aircraft flies (2000 m/s)." in msg
+    assert "line 7, columns 'vn_mps', 'vu_mps', 've_mps'" in msg and "Only line 7" in msg
