@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion.error_model import L, _euler_blocks, _system_matrix_kernel, keep_index
+from fusion.rotation import euler2mat_into, mat2euler_into, wrap_pi_one
 from fusion.states import Layout
 from fusion.strapdown import Strapdown, _integrate, _radii, _w_in
 
@@ -27,7 +28,6 @@ _GB, _AB = L.index["gyro_bias"].start, L.index["accel_bias"].start
 _GS, _AS = L.index["gyro_scale"].start, L.index["accel_scale"].start
 _GM, _AM = L.index["gyro_misalignment"].start, L.index["accel_misalignment"].start
 _BARO = L.pos("baro_bias", "h")
-_TWO_PI = 2.0 * np.pi
 
 
 @dataclass
@@ -70,30 +70,6 @@ class KernelState:
         )
         x, acc = np.zeros(layout.size), np.zeros(L.size)
         return cls(pos, vel, c_nb, prev, x, np.array(p0, float), acc, keep, where)
-
-
-@numba.njit(cache=True)
-def _mat2euler(c, out):
-    out[0] = np.arctan2(c[2, 0], c[0, 0]) % _TWO_PI
-    out[1] = np.arctan2(c[1, 0], np.hypot(c[0, 0], c[2, 0]))
-    out[2] = np.arctan2(-c[1, 2], c[1, 1])
-
-
-@numba.njit(cache=True)
-def _wrap(a):
-    """:func:`fusion.rotation.wrap_pi` of one angle."""
-    if -np.pi < a <= np.pi:
-        return a
-    return np.pi - (np.pi - a) % _TWO_PI
-
-
-@numba.njit(cache=True)
-def _corrected_attitude(c_nb, d_euler, out):
-    """``euler2mat(mat2euler(C) - d_euler)`` into ``out``."""
-    e = np.empty(3)
-    _mat2euler(c_nb, e)
-    dc, em, de = np.empty((3, 3, 3)), np.empty((3, 3)), np.empty((3, 3, 3))
-    _euler_blocks(e[0] - d_euler[0], e[1] - d_euler[1], e[2] - d_euler[2], out, dc, em, de)
 
 
 @numba.njit(cache=True)
@@ -283,7 +259,7 @@ def run_epochs(
                 f_mean[i] += dvl[b, i]
             w_mean[i] /= dt
             f_mean[i] /= dt
-        _mat2euler(st_c, euler)
+        mat2euler_into(st_c, euler)
         # 3. F, the second-order transition and the trapezoidal Q; prediction
         _system_matrix_kernel(st_pos[0], st_pos[2], st_vel, euler, w_mean, f_mean, f_full, g_full)
         for i in range(n):
@@ -339,7 +315,7 @@ def run_epochs(
             z = np.empty(6)
             z[0] = (pos_a[0] - fix_pos[s, 0]) * rm
             z[1] = pos_a[2] - fix_pos[s, 2]
-            z[2] = _wrap(pos_a[1] - fix_pos[s, 1]) * rn_c
+            z[2] = wrap_pi_one(pos_a[1] - fix_pos[s, 1]) * rn_c
             for i in range(3):
                 z[3 + i] = vel_a[i] - fix_vel[s, i]
             r = np.zeros((6, 6))
@@ -356,7 +332,8 @@ def run_epochs(
         out_x[s] = x
         # 5. output: feedback (closed loop) or the SINS minus the estimate (open loop)
         c_out = np.empty((3, 3))
-        _corrected_attitude(st_c, x[att0 : att0 + 3], c_out)
+        # from the corrected angles (euler is still the SINS's): a new C_nb stays orthonormal
+        euler2mat_into(euler[0] - x[att0], euler[1] - x[att0 + 1], euler[2] - x[att0 + 2], c_out)
         d_pos = np.array([x[lat_i], x[lon_i], x[h_i]])
         if open_loop:
             for i in range(3):
@@ -375,7 +352,7 @@ def run_epochs(
                 acc[keep[i]] += x[i]
                 out_x[s, i] = acc[keep[i]]
             x[:] = 0.0
-        _mat2euler(c_out, euler)
+        mat2euler_into(c_out, euler)
         out_est[s, 6:9] = euler
         for i in range(n):
             out_sigma[s, i] = np.sqrt(p[i, i])

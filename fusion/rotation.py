@@ -85,6 +85,22 @@ def mat2euler(c_nb: ArrayLike) -> NDArray:
     return np.stack([np.mod(psi, 2.0 * np.pi), theta, gamma], axis=-1)
 
 
+@numba.njit(cache=True, inline="always")
+def mat2euler_into(c_nb: NDArray, out: NDArray) -> None:
+    """:func:`mat2euler` of one matrix, written into ``out`` (3,): for the compiled kernels."""
+    out[0] = np.arctan2(c_nb[2, 0], c_nb[0, 0]) % (2.0 * np.pi)
+    out[1] = np.arctan2(c_nb[1, 0], np.hypot(c_nb[0, 0], c_nb[2, 0]))
+    out[2] = np.arctan2(-c_nb[1, 2], c_nb[1, 1])
+
+
+@numba.njit(cache=True, inline="always")
+def wrap_pi_one(angle: float) -> float:
+    """:func:`wrap_pi` of one angle, for the compiled kernels (the same result, bit for bit)."""
+    if -np.pi < angle <= np.pi:
+        return angle
+    return np.pi - (np.pi - angle) % (2.0 * np.pi)
+
+
 def euler2mat_derivatives(euler: ArrayLike) -> NDArray:
     """dC_nb/d(psi, theta, gamma); shape (..., 3, 3, 3), the first trailing axis the angle."""
     e = np.asarray(euler, dtype=float)

@@ -34,7 +34,7 @@ from scipy.interpolate import BSpline, PPoly
 from scipy.sparse.linalg import spsolve
 
 from fusion import earth
-from fusion.rotation import euler2mat_into, wrap_pi
+from fusion.rotation import euler2mat_into, wrap_pi, wrap_pi_one
 from ingest.kinematics import body_kinematics
 
 DEGREE = 5
@@ -224,8 +224,7 @@ def _navigation_kernel(coef, x0, step, t, out):
             lat, lon, h = val[0, 0], val[1, 0], val[2, 0]
             m, n = _radii(lat)
             out[k, 0] = lat
-            # fusion.rotation.wrap_pi, one angle
-            out[k, 1] = lon if -np.pi < lon <= np.pi else np.pi - (np.pi - lon) % (2.0 * np.pi)
+            out[k, 1] = wrap_pi_one(lon)
             out[k, 2] = h
             out[k, 3] = (m + h) * val[0, 1]
             out[k, 4] = val[2, 1]

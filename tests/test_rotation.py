@@ -21,9 +21,8 @@ def test_wrap_pi_at_the_antimeridian_and_inside_bit_for_bit():
 
 
 def test_compiled_wrap_equals_wrap_pi():
-    from fusion.filter_kernel import _wrap
-    from fusion.rotation import wrap_pi
+    from fusion.rotation import wrap_pi, wrap_pi_one
 
     a = np.random.default_rng(3).uniform(-20.0, 20.0, 2000)
     a = np.r_[a, np.pi, -np.pi, 0.0, 3 * np.pi]
-    assert np.array_equal([_wrap(x) for x in a], wrap_pi(a))
+    assert np.array_equal([wrap_pi_one(x) for x in a], wrap_pi(a))
