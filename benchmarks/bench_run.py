@@ -156,7 +156,7 @@ def flight_in_child(spec: list[str]) -> dict:
     return json.loads(in_child([sys.executable, __file__, "--child", *spec])[2])
 
 
-def cli(tmp: Path, *args: str) -> tuple[float, float]:
+def cli(*args: str) -> tuple[float, float]:
     return in_child([sys.executable, "-m", "replay.cli", *args])[:2]
 
 
@@ -233,13 +233,13 @@ def main(argv: list[str]) -> None:
             for _ in range(repeat):
                 for mcap in Path(tmp).glob("*.mcap"):
                     mcap.unlink()  # each first run ingests
-                fresh.append(cli(Path(tmp), *run, "--force"))
-                reused.append(cli(Path(tmp), *run, "--force"))
+                fresh.append(cli(*run, "--force"))
+                reused.append(cli(*run, "--force"))
             commands["replay run (ingest)"] = tuple(np.median(fresh, axis=0))
             commands["replay run (MCAP reused)"] = tuple(np.median(reused, axis=0))
             if "--all" in argv:
                 obs = Path(tmp) / "obs.csv"
-                commands["replay observability"] = cli(Path(tmp), "observability", "-o", str(obs))
+                commands["replay observability"] = cli("observability", "-o", str(obs))
                 commands["replay compare --runs 20"] = cli(
                     Path(tmp), "compare", str(csv), "--outage", OUTAGE, "--runs", "20"
                 )

@@ -387,10 +387,11 @@ class _Setup:
     qc: NDArray
     q_states: NDArray
     r_factor: float
+    p0: NDArray  # the initial covariance with the tuning's factor
 
 
 def _setup(streams: Streams, profile: Profile, config: FilterConfig) -> _Setup:
-    q_f, r_f, _ = config.factors()
+    q_f, r_f, p0_f = config.factors()
     imu, tr, g = streams.imu, streams.truth, streams.gnss
     init = initialise(streams, profile, config)
     # filter epochs: the GNSS times after navigation starts, as IMU-increment indices
@@ -412,6 +413,7 @@ def _setup(streams: Streams, profile: Profile, config: FilterConfig) -> _Setup:
         qc,
         q_states,
         r_f,
+        init.p0 * p0_f,
     )
 
 
@@ -438,11 +440,10 @@ def run_filter(
     su = _setup(streams, profile, config)
     s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
     rec = _Records.empty(s_len, n_st, config.keep_transition)
-    p0 = su.init.p0 * config.factors()[2]
     if engine == "compiled":
-        _loop_compiled(streams, profile, config, su, p0, rec, progress)
+        _loop_compiled(streams, profile, config, su, rec, progress)
     elif engine == "numpy":
-        _loop_numpy(streams, profile, config, su, p0, rec, progress)
+        _loop_numpy(streams, profile, config, su, rec, progress)
     else:
         raise ValueError(f"unknown engine {engine!r}: use 'compiled' or 'numpy'")
     ks = su.k_end
@@ -520,7 +521,7 @@ def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
     )
 
 
-def _loop_compiled(streams, profile, config, su: _Setup, p0, rec: _Records, progress) -> None:
+def _loop_compiled(streams, profile, config, su: _Setup, rec: _Records, progress) -> None:
     from fusion.filter_kernel import KernelState, run_epochs
 
     imu, g, baro = streams.imu, streams.gnss, streams.baro
@@ -528,7 +529,7 @@ def _loop_compiled(streams, profile, config, su: _Setup, p0, rec: _Records, prog
     if len(su.epochs):
         k0 = su.init.k0
         sins.prime(imu.dtheta[k0], imu.dvel[k0])
-    ks = KernelState.start(config.layout, sins, p0)
+    ks = KernelState.start(config.layout, sins, su.p0)
     j = su.epochs
     fix_pos = np.stack([g.lat[j], g.lon[j], g.h[j]], -1)
     fix_sigma = np.concatenate([g.sigma_pos[j], g.sigma_vel[j]], -1)
@@ -549,12 +550,12 @@ def _loop_compiled(streams, profile, config, su: _Setup, p0, rec: _Records, prog
             progress(s1 - s0)
 
 
-def _loop_numpy(streams, profile, config, su: _Setup, p0, rec: _Records, progress) -> None:
+def _loop_numpy(streams, profile, config, su: _Setup, rec: _Records, progress) -> None:
     """The reference loop: the filter step by step in numpy (see the module docstring)."""
     layout = config.layout
     imu, g, baro = streams.imu, streams.gnss, streams.baro
     sins = Strapdown(su.init.state)
-    x, p = np.zeros(layout.size), p0
+    x, p = np.zeros(layout.size), su.p0
     n_st, n_nav = layout.size, layout.navigation.stop
     acc = {name: np.zeros(len(BLOCKS[name].components)) for name in INSTRUMENT_33 + ("baro_bias",)}
     for s_i, j in enumerate(su.epochs):
