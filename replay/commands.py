@@ -78,7 +78,7 @@ def ingest_summary(report: IngestReport, timings: bool = True) -> None:
     for k, v in report.sensor_rms.items():
         rows.append([f"recorded - trajectory RMS, {k}", np.array2string(v, precision=5)])
     if report.output:
-        rows.append(["output", f"{report.output} ({report.output_bytes / 1e6:.1f} MB)"])
+        rows.append(["output", _size(report.output, report.output_bytes)])
     for k, v in report.timings.items() if timings else ():
         rows.append([f"time: {k}", f"{v:.2f} s"])
     for w in report.warnings:
@@ -381,8 +381,9 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _size(path: Path) -> str:
-    return f"{path} ({path.stat().st_size / 1e6:.1f} MB)"
+def _size(path: Path, nbytes: int | None = None) -> str:
+    """A path with its size, ``nbytes`` if known, else as the file system says."""
+    return f"{path} ({(path.stat().st_size if nbytes is None else nbytes) / 1e6:.1f} MB)"
 
 
 def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dict:
