@@ -109,11 +109,17 @@ class FilterConfig:
         return q * self.q_scale, r * self.r_scale, self.p0_scale
 
 
+def _airborne(h: NDArray) -> NDArray:
+    """Indices of the fixes more than :data:`AIRBORNE_HEIGHT_M` above the starting height (the
+    median of the first 1 %)."""
+    ground = float(np.median(h[: max(len(h) // 100, 1)]))
+    return np.nonzero(h > ground + AIRBORNE_HEIGHT_M)[0]
+
+
 def default_outage(streams: Streams, length: float) -> tuple[float, float]:
     """An outage of ``length`` s centred in the airborne part of the flight."""
     g = streams.gnss
-    ground = float(np.median(g.h[: max(len(g.h) // 100, 1)]))
-    air = np.nonzero(g.h > ground + AIRBORNE_HEIGHT_M)[0]
+    air = _airborne(g.h)
     if len(air) == 0:
         mid = 0.5 * (g.t[0] + g.t[-1])
     else:
@@ -124,8 +130,7 @@ def default_outage(streams: Streams, length: float) -> tuple[float, float]:
 def flight_events(streams: Streams) -> list[Event]:
     """Take-off and landing from the GNSS height above the starting height."""
     g = streams.gnss
-    ground = float(np.median(g.h[: max(len(g.h) // 100, 1)]))
-    air = np.nonzero(g.h > ground + AIRBORNE_HEIGHT_M)[0]
+    air = _airborne(g.h)
     if len(air) == 0:
         return []
     events = []
