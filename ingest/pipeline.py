@@ -137,8 +137,8 @@ def synthesise(
     v_n, euler = np.empty((steps + 1, 3)), np.empty((steps + 1, 3))
     dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
     n_blocks = -(-steps // BLOCK_STEPS)
-    ctx = stages.stage("IMU synthesis", n_blocks) if stages else _null_stage()
-    with ctx as advance:
+    stages = stages or Stages(quiet=True)
+    with stages.stage("IMU synthesis", n_blocks) as advance:
         for b in range(n_blocks):
             sl = slice(b * BLOCK_STEPS, min((b + 1) * BLOCK_STEPS, steps))
             grid = t[sl.start : sl.stop + 1]
@@ -152,14 +152,6 @@ def synthesise(
     truth = TruthStream(t=t, lat=lat, lon=lon, h=h, v_n=v_n, euler=euler)
     imu = ImuStream(t=t[1:], dt=np.diff(t), dtheta=dtheta, dvel=dvel)
     return truth, imu, errors, rng_gnss
-
-
-class _null_stage:
-    def __enter__(self):
-        return lambda n=1: None
-
-    def __exit__(self, *exc):
-        return False
 
 
 def errors_metadata(errors: dict[str, NDArray]) -> dict[str, float]:
@@ -188,11 +180,11 @@ def build_streams(
     )
     report = IngestReport(duration_s=float(tel.t[-1] - tel.t[0]), samples_in=len(tel.t), steps=0)
     report.warnings.extend(tel.warnings)
-    ctx = stages.stage("interpolation", 1) if stages else _null_stage()
-    with ctx:
+    stages = stages or Stages(quiet=True)
+    with stages.stage("interpolation", 1):
         traj = fit_motion(tel, settings, report)
     truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages)
-    with stages.stage("GNSS synthesis", 1) if stages else _null_stage():
+    with stages.stage("GNSS synthesis", 1):
         gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
     report.steps = len(imu.t)
     metadata = {
