@@ -14,7 +14,7 @@ import json
 import math
 import uuid
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -64,9 +64,8 @@ TENSOR_DTYPE = np.float32  #: covariance and correlation: half the bytes of floa
 UNION_MEMBERS = {np.float16: "F16", np.float32: "F32", np.float64: "F64"}
 TENSOR_CHUNK_STEPS = 512  #: steps per tensor chunk (~2 MB for 33 states), so none is huge
 DIM_NAMES = ("state", "state")
-NIS_CONFIDENCE = (
-    summary.CONFIDENCE
-)  #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
+#: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
+NIS_CONFIDENCE = summary.CONFIDENCE
 HEADING_PERIOD_DEG = 360.0
 NANOSECONDS = 1_000_000_000
 
@@ -397,12 +396,8 @@ def correlation(covariance: NDArray) -> NDArray:
 
 def log_covariance(rec: rr.RecordingStream, t: NDArray, covariance: NDArray) -> None:
     """The posterior covariance (SI units) and its correlation matrix at every step."""
-    # slice by slice: for a long flight the float32 copies and the correlation of the whole
-    # history at once would add half as much memory again as the history itself
-    for start in range(0, len(t), TENSOR_CHUNK_STEPS):
-        part = slice(start, start + TENSOR_CHUNK_STEPS)
-        send_tensors(rec, COVARIANCE, t[part], covariance[part].astype(TENSOR_DTYPE))
-        send_tensors(rec, CORRELATION, t[part], correlation(covariance[part]).astype(TENSOR_DTYPE))
+    send_tensors(rec, COVARIANCE, t, covariance, lambda p: p.astype(TENSOR_DTYPE))
+    send_tensors(rec, CORRELATION, t, covariance, lambda p: correlation(p).astype(TENSOR_DTYPE))
 
 
 class ArrowBatch:
@@ -467,16 +462,25 @@ def tensor_column(stack: NDArray, dim_names: Sequence[str]) -> rr.ComponentColum
     return rr.ComponentColumn(reference.component_descriptor(), ArrowBatch(cells))
 
 
-def send_tensors(rec: rr.RecordingStream, path: str, t: NDArray, stack: NDArray) -> None:
-    """One ``rr.Tensor`` per step, in slices of :data:`TENSOR_CHUNK_STEPS`."""
+def send_tensors(
+    rec: rr.RecordingStream,
+    path: str,
+    t: NDArray,
+    stack: NDArray,
+    convert: Callable[[NDArray], NDArray] = lambda part: part,
+) -> None:
+    """One ``rr.Tensor`` per step, in slices of :data:`TENSOR_CHUNK_STEPS`; ``convert`` makes
+    each slice of ``stack`` what is logged, so that a long flight's whole history is never
+    converted at once."""
     for start in range(0, len(t), TENSOR_CHUNK_STEPS):
         part = slice(start, start + TENSOR_CHUNK_STEPS)
+        values = convert(stack[part])
         try:
-            column = tensor_column(stack[part], DIM_NAMES)
+            column = tensor_column(values, DIM_NAMES)
         except (pa.ArrowException, ValueError, KeyError) as exc:
             # A rerun release that changes the tensor layout: same data by the slow path.
             warnings.warn(f"{path}: tensors logged step by step ({exc})", stacklevel=2)
-            log_tensors_per_step(rec, path, t[part], stack[part])
+            log_tensors_per_step(rec, path, t[part], values)
             continue
         rec.send_columns(path, indexes=[time_column(t[part])], columns=[column])
 
