@@ -669,21 +669,30 @@ def linearise_run(result, profile, steps: slice = slice(None)) -> Linearised:
     A range gets exactly the values of the whole run at its steps: step lengths, end-point
     outputs and state scales are those of the run.
     """
-    nav, sensed, layout = result.lin_nav, result.sensed, result.filt.layout
-    return linearise(
-        np.asarray(result.t, dtype=float)[steps],
-        nav.lat[steps],
-        nav.h[steps],
-        nav.v_n[steps],
-        nav.euler[steps],
-        end_point_outputs(sensed["w_ib_b"])[steps],
-        end_point_outputs(sensed["f_b"])[steps],
-        gnss_used_per_step(result)[steps],
-        profile,
-        layout,
-        dt=step_durations(result.t)[steps],
-        sigma_x=prior_sigma(profile, layout, float(nav.lat[0]), float(nav.h[0])),
-    )
+    return _linearise_points(_run_points(result, profile), steps, profile, result.filt.layout)
+
+
+def _run_points(result, profile) -> dict[str, NDArray]:
+    """The whole run's linearisation points, by :func:`linearise`'s argument names, plus
+    ``dt`` and ``sigma_x``: computed once, sliced per chunk."""
+    nav, sensed = result.lin_nav, result.sensed
+    return {
+        "t": np.asarray(result.t, dtype=float),
+        "lat": nav.lat,
+        "h": nav.h,
+        "v_n": nav.v_n,
+        "euler": nav.euler,
+        "w_ib_b": end_point_outputs(sensed["w_ib_b"]),
+        "f_b": end_point_outputs(sensed["f_b"]),
+        "used": gnss_used_per_step(result),
+        "dt": step_durations(result.t),
+        "sigma_x": prior_sigma(profile, result.filt.layout, float(nav.lat[0]), float(nav.h[0])),
+    }
+
+
+def _linearise_points(points: dict, steps: slice, profile, layout: Layout) -> Linearised:
+    per_step = {k: v[steps] for k, v in points.items() if k != "sigma_x"}
+    return linearise(**per_step, profile=profile, layout=layout, sigma_x=points["sigma_x"])
 
 
 def end_point_outputs(step_means: NDArray) -> NDArray:
@@ -843,10 +852,12 @@ def run_nodes(
     ends, stride = lattice.ends, lattice.stride
     per_chunk = max(chunk_steps // stride, 1)
     parts = []
+    points = _run_points(result, profile)
     for a in range(0, len(ends), per_chunk):
         chunk_ends = ends[a : a + per_chunk]
         first = int(ends[a - 1]) + 1 if a else 0  # the first step of node a's segment
-        lin = linearise_run(result, profile, slice(first, int(chunk_ends[-1]) + 1))
+        steps = slice(first, int(chunk_ends[-1]) + 1)
+        lin = _linearise_points(points, steps, profile, result.filt.layout)
         parts.append(lattice_nodes(lin, chunk_ends - first, stride))
     psi, rows = zip(*parts, strict=True)
     return np.concatenate(psi), np.concatenate(rows)
