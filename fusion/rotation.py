@@ -166,17 +166,3 @@ def rotvec2mat(rv: ArrayLike) -> NDArray:
     )
     k = skew(rv)
     return np.eye(3) + s1 * k + s2 * (k @ k)
-
-
-def mat2rotvec(c: ArrayLike) -> NDArray:
-    """Inverse of :func:`rotvec2mat` for rotations below pi; shape (..., 3)."""
-    c = np.asarray(c, dtype=float)
-    v = 0.5 * np.stack(
-        [c[..., 2, 1] - c[..., 1, 2], c[..., 0, 2] - c[..., 2, 0], c[..., 1, 0] - c[..., 0, 1]],
-        axis=-1,
-    )
-    s = np.linalg.norm(v, axis=-1)
-    cos_a = np.clip(0.5 * (np.trace(c, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
-    a = np.arctan2(s, cos_a)
-    scale = np.where(s < 1e-12, 1.0 + a * a / 6.0, a / np.where(s < 1e-12, 1.0, s))
-    return v * scale[..., None]

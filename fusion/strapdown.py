@@ -256,7 +256,3 @@ class Strapdown:
         self._prev[2] -= d_v
         self._c[:, :] = c_nb
         self._sync()
-
-    def set_attitude(self, c_nb: NDArray) -> None:
-        self._c[:, :] = c_nb
-        self._sync()

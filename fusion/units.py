@@ -47,8 +47,3 @@ FACTORS: dict[str, float] = {
     "h": HOUR,
     "Hz": 1.0,
 }
-
-
-def to_si(value: float, unit: str) -> float:
-    """``value`` quoted in ``unit`` converted to SI; raises KeyError for an unknown unit."""
-    return value * FACTORS[unit]

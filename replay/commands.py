@@ -86,27 +86,6 @@ def ingest_summary(report: IngestReport, timings: bool = True) -> None:
     console.print(table("ingest", ["", "value"], rows))
 
 
-def load_streams(
-    source: Path,
-    imu: str,
-    seed: int,
-    columns: str | None,
-    stages: Stages,
-    force: bool = False,
-    fmt: str = "auto",
-) -> tuple[Streams, IngestReport | None]:
-    """Streams for ``source`` when it is one segment (see :func:`load_segments`)."""
-    parts = load_segments(source, imu, seed, columns, stages, force, fmt)
-    if len(parts) > 1:
-        raise InputError(
-            f"the record has {len(parts)} segments (gaps too long to bridge); this command "
-            "takes one.",
-            "Split the file at the gaps, or use `replay run`, which replays the segments in turn.",
-            path=source,
-        )
-    return parts[0]
-
-
 def cached_mcap(source: Path, imu: str, seed: int) -> Path:
     """Where ``replay run`` keeps the MCAP of a telemetry file (``NAME-IMU-seedN.mcap`` beside
     it; a record with gaps has one file per segment, see :func:`ingest.segments.segment_paths`)."""

@@ -26,3 +26,17 @@ def test_compiled_wrap_equals_wrap_pi():
     a = np.random.default_rng(3).uniform(-20.0, 20.0, 2000)
     a = np.r_[a, np.pi, -np.pi, 0.0, 3 * np.pi]
     assert np.array_equal([wrap_pi_one(x) for x in a], wrap_pi(a))
+
+
+def test_compiled_rotation_vector_equals_rodrigues():
+    from fusion.rotation import rotvec2mat
+    from fusion.strapdown import _rotvec2mat
+
+    rng = np.random.default_rng(4)
+    # small (the series branch), ordinary, and up to pi
+    vectors = np.r_[rng.normal(0, 1e-7, (20, 3)), rng.normal(0, 0.3, (20, 3)), [[0, 0, np.pi]]]
+    out = np.empty((3, 3))
+    for v in vectors:
+        _rotvec2mat(v, out)
+        np.testing.assert_allclose(out, rotvec2mat(v), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out @ out.T, np.eye(3), atol=1e-15)
