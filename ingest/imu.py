@@ -18,6 +18,7 @@ Profiles are TOML files (``ingest/profiles/*.toml``) with quantities quoted as `
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,59 +27,56 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion.states import BLOCKS, INSTRUMENT_33
-from fusion.units import FACTORS
+from fusion.units import FACTORS, QuantityError, parse_quantity
 from replay.errors import InputError
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
 PROFILES = tuple(sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
 
-_TRIAD_KEYS = {
-    "bias": "rad/s|m/s^2",
-    "scale_factor": "1",
-    "misalignment": "rad",
-    "random_walk": "rad/sqrt(s)|m/s/sqrt(s)",
-    "bias_instability": "rad/s|m/s^2",
-    "correlation_time": "s",
-    "quantisation": "rad|m/s",
+
+@dataclass(frozen=True)
+class Key:
+    """One profile key: the dimension of its value and its valid range (SI, inclusive; a
+    ``positive`` key must be above ``low``)."""
+
+    dimension: str
+    low: float = 0.0
+    high: float = math.inf
+    positive: bool = False
+
+
+def _triad_keys(rate: str, walk: str, step: str, bias_max: float) -> dict[str, Key]:
+    return {
+        "bias": Key(rate, high=bias_max),
+        "scale_factor": Key("dimensionless", high=0.1),
+        "misalignment": Key("angle", high=5.0 * FACTORS["deg"]),
+        "random_walk": Key(walk),
+        "bias_instability": Key(rate, high=bias_max),
+        "correlation_time": Key("time", positive=True),
+        "quantisation": Key(step),
+    }
+
+
+#: every section and key of a profile, declared once; ranges refuse what no instrument has
+SECTIONS: dict[str, dict[str, Key]] = {
+    "gyro": _triad_keys("angular rate", "angle random walk", "angle", 1000.0 * FACTORS["deg/h"]),
+    "accel": _triad_keys("acceleration", "velocity random walk", "speed", 0.1 * FACTORS["g"]),
+    "gnss": {
+        "rate": Key("frequency", high=100.0, positive=True),
+        "horizontal": Key("length", high=1000.0, positive=True),
+        "vertical": Key("length", high=1000.0, positive=True),
+        "velocity": Key("speed", high=100.0, positive=True),
+        "lever_arm": Key("length", low=-100.0, high=100.0),
+    },
+    "baro": {"noise": Key("length", positive=True), "bias": Key("length")},
+    "initial": {
+        "position": Key("length", positive=True),
+        "velocity": Key("speed", positive=True),
+        "tilt": Key("angle", high=FACTORS["deg"] * 90.0, positive=True),
+        "heading": Key("angle", high=FACTORS["deg"] * 180.0, positive=True),
+    },
 }
-_SECTIONS = {
-    "gyro": _TRIAD_KEYS,
-    "accel": _TRIAD_KEYS,
-    "gnss": {"rate": "Hz", "horizontal": "m", "vertical": "m", "velocity": "m/s", "lever_arm": "m"},
-    "baro": {"noise": "m", "bias": "m"},
-    "initial": {"position": "m", "velocity": "m/s", "tilt": "rad", "heading": "rad"},
-}
-#: the dimension each quoted unit measures, to reject e.g. "ppm" for a bias
-_DIMENSION = {
-    "rad": "rad",
-    "deg": "rad",
-    "arcmin": "rad",
-    "arcsec": "rad",
-    "mrad": "rad",
-    "urad": "rad",
-    "rad/s": "rad/s",
-    "deg/s": "rad/s",
-    "deg/h": "rad/s",
-    "deg/sqrt(h)": "rad/sqrt(s)",
-    "rad/sqrt(s)": "rad/sqrt(s)",
-    "m/s^2": "m/s^2",
-    "g": "m/s^2",
-    "mg": "m/s^2",
-    "ug": "m/s^2",
-    "m/s/sqrt(h)": "m/s/sqrt(s)",
-    "ug/sqrt(Hz)": "m/s/sqrt(s)",
-    "m/s/sqrt(s)": "m/s/sqrt(s)",
-    "1": "1",
-    "ppm": "1",
-    "%": "1",
-    "m": "m",
-    "ft": "m",
-    "m/s": "m/s",
-    "kt": "m/s",
-    "s": "s",
-    "h": "s",
-    "Hz": "Hz",
-}
+_TRIAD_KEYS = tuple(SECTIONS["gyro"])
 
 
 @dataclass(frozen=True)
@@ -136,40 +134,30 @@ class Profile:
         return out
 
 
-def _quantity(text: object, expect: str, path: Path, key: str) -> float:
-    if not isinstance(text, str) or len(text.split()) != 2:
-        raise InputError(
-            f'the value {text!r} is not a quantity of the form "value unit".',
-            f'Write it like "0.01 deg/h"; units for this key measure {expect}.',
-            path=path,
-            where=f"key '{key}'",
-        )
-    value_s, unit = text.split()
+def _quantity(text: object, key: Key, path: Path, where: str) -> float:
+    """A quoted profile value in SI, its dimension, finiteness and range checked."""
     try:
-        value = float(value_s)
-    except ValueError:
+        value = parse_quantity(text, key.dimension)
+    except QuantityError as exc:
+        raise InputError(exc.what, exc.fix, path=path, where=f"key '{where}'") from None
+    low_ok = value > key.low if key.positive else value >= key.low
+    if not (math.isfinite(value) and low_ok and value <= key.high):
         raise InputError(
-            f"{value_s!r} is not a number.",
-            "Write a plain decimal number.",
+            f"{text!r} is outside the valid range.",
+            f"This key takes a finite value {'above' if key.positive else 'from'} "
+            f"{_si(key.low, key.dimension)}"
+            + ("" if math.isinf(key.high) else f" up to {_si(key.high, key.dimension)}")
+            + ".",
             path=path,
-            where=f"key '{key}'",
-        ) from None
-    if unit not in FACTORS or _DIMENSION.get(unit) not in expect.split("|"):
-        known = sorted(u for u, d in _DIMENSION.items() if d in expect.split("|"))
-        raise InputError(
-            f"the unit {unit!r} does not measure {expect}.",
-            f"Use one of: {', '.join(known)}.",
-            path=path,
-            where=f"key '{key}'",
+            where=f"key '{where}'",
         )
-    if value < 0:
-        raise InputError(
-            "the value is negative.",
-            "Sigmas and densities are >= 0.",
-            path=path,
-            where=f"key '{key}'",
-        )
-    return value * FACTORS[unit]
+    return value
+
+
+def _si(value: float, dimension: str) -> str:
+    unit = {"angle": "rad", "angular rate": "rad/s", "acceleration": "m/s^2", "frequency": "Hz"}
+    unit |= {"length": "m", "time": "s", "speed": "m/s", "dimensionless": ""}
+    return f"{value:g} {unit.get(dimension, 'SI')}".strip()
 
 
 def load_profile(name_or_path: str | Path) -> Profile:
@@ -191,15 +179,15 @@ def load_profile(name_or_path: str | Path) -> Profile:
     for section, keys in doc.items():
         if section in ("name", "description"):
             continue
-        if section not in _SECTIONS or not isinstance(keys, dict):
+        if section not in SECTIONS or not isinstance(keys, dict):
             raise InputError(
-                f"unknown section [{section}].", f"Sections are {', '.join(_SECTIONS)}.", path=path
+                f"unknown section [{section}].", f"Sections are {', '.join(SECTIONS)}.", path=path
             )
         for key in keys:
-            if key not in _SECTIONS[section]:
+            if key not in SECTIONS[section]:
                 raise InputError(
                     f"unknown key '{key}' in [{section}].",
-                    f"Known keys: {', '.join(_SECTIONS[section])}.",
+                    f"Known keys: {', '.join(SECTIONS[section])}.",
                     path=path,
                     where=f"[{section}] {key}",
                 )
@@ -213,7 +201,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
                 "Every key of the shipped profiles is required.",
                 path=path,
             ) from None
-        return _quantity(raw, _SECTIONS[section][key], path, f"{section}.{key}")
+        return _quantity(raw, SECTIONS[section][key], path, f"{section}.{key}")
 
     def triad(section: str) -> Triad:
         return Triad(**{k: get(section, k) for k in _TRIAD_KEYS})
@@ -235,7 +223,9 @@ def load_profile(name_or_path: str | Path) -> Profile:
         gnss_rate_hz=get("gnss", "rate"),
         gnss_sigma_pos=np.array([horizontal, vertical, horizontal]),
         gnss_sigma_vel=get("gnss", "velocity"),
-        lever_arm_b=np.array([_quantity(q, "m", path, "gnss.lever_arm") for q in lever]),
+        lever_arm_b=np.array(
+            [_quantity(q, SECTIONS["gnss"]["lever_arm"], path, "gnss.lever_arm") for q in lever]
+        ),
         baro_noise=get("baro", "noise"),
         baro_bias=get("baro", "bias"),
         initial_position=get("initial", "position"),

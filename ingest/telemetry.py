@@ -101,22 +101,9 @@ from numpy.typing import NDArray
 
 from fusion import earth
 from fusion.rotation import wrap_2pi, wrap_pi
-from fusion.units import FACTORS, STANDARD_GRAVITY
+from fusion.units import STANDARD_GRAVITY, QuantityError, parse_quantity, unit_factor
 from ingest import frames
 from replay.errors import InputError
-
-MILLISECOND = 1e-3 * FACTORS["s"]  #: s; not in fusion.units, which has no sub-second unit
-_FACTORS: dict[str, float] = {**FACTORS, "ms": MILLISECOND}
-
-#: The units a column map may declare, by the dimension of the column.
-UNITS_BY_DIMENSION: dict[str, tuple[str, ...]] = {
-    "time": ("s", "ms"),
-    "angle": ("deg", "rad"),
-    "length": ("m", "ft"),
-    "speed": ("m/s", "kt", "ft/min"),
-    "specific force": ("m/s^2", "g"),
-    "angular rate": ("deg/s", "rad/s"),
-}
 
 
 @dataclass(frozen=True)
@@ -144,9 +131,9 @@ CANONICAL: dict[str, CanonicalColumn] = {
     "heading_deg": CanonicalColumn("angle", "deg", "true heading"),
     "pitch_deg": CanonicalColumn("angle", "deg", "pitch, nose up +"),
     "roll_deg": CanonicalColumn("angle", "deg", "roll, right wing down +"),
-    "fx_mps2": CanonicalColumn("specific force", "m/s^2", "specific force, body axis 1"),
-    "fy_mps2": CanonicalColumn("specific force", "m/s^2", "specific force, body axis 2"),
-    "fz_mps2": CanonicalColumn("specific force", "m/s^2", "specific force, body axis 3"),
+    "fx_mps2": CanonicalColumn("acceleration", "m/s^2", "specific force, body axis 1"),
+    "fy_mps2": CanonicalColumn("acceleration", "m/s^2", "specific force, body axis 2"),
+    "fz_mps2": CanonicalColumn("acceleration", "m/s^2", "specific force, body axis 3"),
     "wx_dps": CanonicalColumn("angular rate", "deg/s", "angular rate, body axis 1"),
     "wy_dps": CanonicalColumn("angular rate", "deg/s", "angular rate, body axis 2"),
     "wz_dps": CanonicalColumn("angular rate", "deg/s", "angular rate, body axis 3"),
@@ -293,7 +280,7 @@ class ColumnMap:
 
     def factor(self, canonical: str) -> float:
         """Multiply the file's values by this to get SI (rad, m, s...), scale included."""
-        return _FACTORS[self.unit(canonical)] * self.scale.get(canonical, 1.0)
+        return unit_factor(self.unit(canonical)) * self.scale.get(canonical, 1.0)
 
     def canonical_names(self) -> tuple[str, ...]:
         """The canonical names valid under this map's frame declaration."""
@@ -473,28 +460,21 @@ def load_column_map(columns: str | Path) -> ColumnMap:
             claimed[a] = key
         names[key] = tuple(alternatives)
 
+    def unit(key: str, value: object, dimension: str) -> str:
+        if not isinstance(value, str):
+            raise bad(key, f"{value!r} is not a unit.", "Write the unit in quotes.")
+        try:
+            unit_factor(value, dimension)
+        except QuantityError as exc:
+            raise bad(key, exc.what, exc.fix) from None
+        return value
+
     units: dict[str, str] = {}
     for key, value in tables["units"].items():
         check_canonical("units", key)
-        dim = CANONICAL[key].dimension
-        allowed = UNITS_BY_DIMENSION[dim]
-        if value not in allowed:
-            other = [d for d, us in UNITS_BY_DIMENSION.items() if value in us]
-            what = (
-                f"{value!r} is a unit of {other[0]}, but {key} is a {dim}."
-                if other
-                else f"{value!r} is not a unit the reader knows for {key}."
-            )
-            raise bad(f"units.{key}", what, f"Use one of {', '.join(allowed)} for {key}.")
-        units[key] = value
+        units[key] = unit(f"units.{key}", value, CANONICAL[key].dimension)
     if "time_unit" in doc:
-        value = doc["time_unit"]
-        if value not in UNITS_BY_DIMENSION["time"]:
-            raise bad(
-                "time_unit",
-                f"{value!r} is not a time unit the reader knows.",
-                f"Use one of {', '.join(UNITS_BY_DIMENSION['time'])}.",
-            )
+        value = unit("time_unit", doc["time_unit"], "time")
         if units.get("time_s", value) != value:
             raise bad(
                 "time_unit",
@@ -526,21 +506,14 @@ def load_column_map(columns: str | Path) -> ColumnMap:
                 f"'{key}' is not a [noise] key{_suggest(key, tuple(_NOISE_KEYS))}.",
                 f"[noise] may contain {', '.join(_NOISE_KEYS)}.",
             )
-        dim = _NOISE_KEYS[key][0]
-        parts = value.split() if isinstance(value, str) else []
-        allowed = UNITS_BY_DIMENSION[dim]
-        if len(parts) != 2 or parts[1] not in allowed:
-            raise bad(
-                f"noise.{key}",
-                f'{value!r} is not a {dim} of the form "value unit".',
-                f'Write it like "10 {allowed[0]}"; units: {", ".join(allowed)}.',
-            )
         try:
-            noise[key] = float(parts[0]) * _FACTORS[parts[1]]
-        except ValueError:
-            raise bad(f"noise.{key}", f"{parts[0]!r} is not a number.", "Write a number.") from None
-        if noise[key] <= 0:
-            raise bad(f"noise.{key}", "the value must be positive.", "Give a sigma above 0.")
+            noise[key] = parse_quantity(value, _NOISE_KEYS[key][0])
+        except QuantityError as exc:
+            raise bad(f"noise.{key}", exc.what, exc.fix) from None
+        if not (math.isfinite(noise[key]) and noise[key] > 0):
+            raise bad(
+                f"noise.{key}", f"{value!r} is not a finite value above 0.", "Give a sigma above 0."
+            )
     return ColumnMap(
         source=path,
         names=names,

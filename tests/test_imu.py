@@ -90,9 +90,17 @@ def test_profiles_load_with_engineering_units() -> None:
 @pytest.mark.parametrize(
     "line,message",
     [
-        ('bias = "0.01 ppm"', "does not measure"),
-        ('bias = "fast deg/h"', "not a number"),
+        ('bias = "0.01 ppm"', "measures dimensionless, not angular rate"),
+        ('bias = "fast deg/h"', "does not start with a number"),
         ('biass = "0.01 deg/h"', "unknown key"),
+        # an accelerometer unit on a gyro: once drawn as 146 deg/h without a word
+        ('bias = "50 ug"', "'ug' measures acceleration, not angular rate"),
+        ('bias = "nan deg/h"', "outside the valid range"),
+        ('bias = "-0.01 deg/h"', "outside the valid range"),
+        ('bias = "1e9 deg/h"', "outside the valid range"),
+        ("bias = 0.01", "has no unit"),
+        ("bias = true", "not a quantity"),
+        ('bias = "0.01"', "has no unit"),
     ],
 )
 def test_profile_typos_are_clear_errors(tmp_path, line: str, message: str) -> None:
@@ -102,3 +110,33 @@ def test_profile_typos_are_clear_errors(tmp_path, line: str, message: str) -> No
     with pytest.raises(InputError) as exc:
         load_profile(bad)
     assert message in str(exc.value) and "bad.toml" in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "old,new,message",
+    [
+        ('rate = "1 Hz"', 'rate = "0 Hz"', "key 'gnss.rate'"),
+        ('horizontal = "3 m"', 'horizontal = "0 m"', "key 'gnss.horizontal'"),
+        ('velocity = "0.1 m/s"', 'velocity = "inf m/s"', "key 'gnss.velocity'"),
+        ('scale_factor = "50 ppm"', 'scale_factor = "50 %"', "key 'gyro.scale_factor'"),
+        ('random_walk = "10 ug/sqrt(Hz)"', 'random_walk = "10 ug"', "velocity random walk"),
+    ],
+)
+def test_profile_ranges_and_dimensions(tmp_path, old: str, new: str, message: str) -> None:
+    text = open(load_profile("navigation").source).read()
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(old, new, 1))
+    with pytest.raises(InputError) as exc:
+        load_profile(bad)
+    assert message in str(exc.value) and "bad.toml" in str(exc.value)
+
+
+def test_negative_lever_arm_components_are_lengths_not_sigmas(tmp_path) -> None:
+    """The README's own example lever arm was once refused as a negative sigma."""
+    text = open(load_profile("navigation").source).read()
+    own = tmp_path / "own.toml"
+    own.write_text(
+        text.replace('lever_arm = ["0 m", "0 m", "0 m"]', 'lever_arm = ["10 m", "-1 m", "0 m"]')
+    )
+    assert load_profile(own).lever_arm_b.tolist() == [10.0, -1.0, 0.0]
