@@ -127,6 +127,36 @@ def default_outage(streams: Streams, length: float) -> tuple[float, float]:
     return float(mid - length / 2), float(mid + length / 2)
 
 
+def outage_span(t: NDArray, h: NDArray, aligned_s: float = 0.0) -> tuple[float, float]:
+    """Where a GNSS outage may lie (s, on the time axis of ``t``): the airborne part, and not
+    within the first ``aligned_s`` seconds (the stationary alignment,
+    :func:`fusion.alignment.stationary_end`). A record never :data:`AIRBORNE_HEIGHT_M` above
+    its start (a ground test, a bench log) offers the whole record after the alignment.
+
+    Parameters
+    ----------
+    t, h : (N,) fix times (s) and heights (m)
+    aligned_s : length of the initial alignment, s
+    """
+    air = _airborne(h)
+    lo, hi = (float(t[air[0]]), float(t[air[-1]])) if len(air) else (float(t[0]), float(t[-1]))
+    return max(lo, float(t[0]) + aligned_s), hi
+
+
+def outage_problem(window: tuple[float, float], span: tuple[float, float]) -> str | None:
+    """Why an outage ``window`` (start, end), s, cannot be flown inside ``span`` (from
+    :func:`outage_span`), or None: one rule for every command."""
+    a, b = window
+    lo, hi = span
+    if not (math.isfinite(a) and math.isfinite(b)) or b <= a:
+        return f"the outage {a:g}-{b:g} s is not a window of positive length"
+    if b - a > hi - lo:
+        return f"an outage of {b - a:.0f} s is longer than the {hi - lo:.0f} s it may lie in"
+    if a < lo or b > hi:
+        return f"the outage {a:.0f}-{b:.0f} s is not wholly inside {lo:.0f}-{hi:.0f} s"
+    return None
+
+
 def flight_events(streams: Streams) -> list[Event]:
     """Take-off and landing from the GNSS height above the starting height."""
     g = streams.gnss

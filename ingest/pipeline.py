@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -16,11 +15,13 @@ import replay
 from fusion import earth
 from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS
+from ingest.envelope import TRANSPORT, Envelope
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, Profile, draw_errors, load_profile
 from ingest.mcap_io import as_stored
+from ingest.reconstruction import Reconstruction, derive_attitude, reconstruct
 from ingest.streams import ImuStream, Streams, TruthStream
-from ingest.trajectory import FitSettings, Trajectory, fit_trajectory
+from ingest.trajectory import FitSettings, Trajectory
 
 if TYPE_CHECKING:
     from ingest.telemetry import Telemetry
@@ -28,8 +29,7 @@ from replay.progress import Stages
 
 #: steps synthesised at once; fixed so that a seed gives the same noise whatever the flight
 BLOCK_STEPS = 1 << 16
-#: below this ground speed the track is undefined and the derived heading is held
-MIN_TRACK_SPEED_MPS = 2.0
+__all__ = ["IngestReport", "build_streams", "derive_attitude", "fit_motion", "ingest"]
 
 
 @dataclass
@@ -39,6 +39,8 @@ class IngestReport:
     residual_rms : RMS of spline minus samples per channel (m, m/s, rad)
     sensor_rms : RMS of recorded minus trajectory specific force (m/s^2) and rate (rad/s) per
     axis, when the telemetry has them
+    reconstruction : what the reconstruction stage found (masks, dropped channels, noise
+    estimates, cut-offs, envelope figures and verdict); None for logs that skip it
     """
 
     duration_s: float
@@ -50,46 +52,29 @@ class IngestReport:
     output: Path | None = None
     output_bytes: int = 0
     timings: dict[str, float] = field(default_factory=dict)
+    reconstruction: Reconstruction | None = None
 
 
-def derive_attitude(t: NDArray, traj: Trajectory) -> NDArray:
-    """Heading from track, pitch from flight-path angle, roll from a coordinated turn (rad)."""
-    mo = traj.at(t)
-    gs = np.hypot(mo.v_n[:, 0], mo.v_n[:, 2])
-    track = np.arctan2(mo.v_n[:, 2], mo.v_n[:, 0])
-    moving = gs > MIN_TRACK_SPEED_MPS
-    if not moving.any():
-        track = np.zeros_like(track)
-    else:
-        idx = np.where(moving, np.arange(len(t)), 0)
-        np.maximum.accumulate(idx, out=idx)
-        idx[: np.argmax(moving)] = np.argmax(moving)  # before the first motion: first track
-        track = track[idx]
-    track = np.unwrap(track)
-    turn_rate = np.gradient(track, t)
-    g = earth.normal_gravity(mo.lat, mo.h)
-    pitch = np.arctan2(mo.v_n[:, 1], np.maximum(gs, MIN_TRACK_SPEED_MPS))
-    roll = np.where(moving, np.arctan(gs * turn_rate / g), 0.0)
-    return np.stack([np.mod(track, 2 * np.pi), pitch, roll], axis=-1)
-
-
-def fit_motion(tel: Telemetry, settings: FitSettings, report: IngestReport) -> Trajectory:
-    """Splines through the telemetry, deriving what it lacks (with a warning that says so)."""
-    euler = tel.euler
+def fit_motion(
+    tel: Telemetry, settings: FitSettings, report: IngestReport, envelope: Envelope = TRANSPORT
+) -> Trajectory:
+    """The reconstructed motion of the telemetry (:func:`ingest.reconstruction.reconstruct`):
+    channels checked against each other, noise estimated, splines smoothed as the data say,
+    what it lacks derived (with a warning that says so), its envelope judged."""
     if tel.v_n is None:
         report.warnings.append(
             "no velocity columns: velocity is the derivative of the position spline."
         )
-    if euler is None:
+    if tel.euler is None:
         report.warnings.append(
             "no attitude columns: heading from track, pitch from flight-path angle, roll from "
             "a coordinated turn."
         )
-        provisional = fit_trajectory(
-            tel.t, tel.lat, tel.lon, tel.h, np.zeros((len(tel.t), 3)), tel.v_n, settings
-        )
-        euler = derive_attitude(tel.t, provisional)
-    traj = fit_trajectory(tel.t, tel.lat, tel.lon, tel.h, euler, tel.v_n, settings)
+    traj, rec, euler = reconstruct(tel, settings, envelope)
+    report.reconstruction = rec
+    report.warnings.extend(rec.warnings())
+    if rec.verdict != "inside":
+        report.warnings.append(f"the reconstructed motion is {rec.verdict}.")
     mo = traj.at(tel.t)
     m, n = earth.principal_radii(tel.lat)
     d_lon = wrap_pi(mo.lon - tel.lon)
@@ -172,17 +157,13 @@ def build_streams(
     stages: Stages | None = None,
 ) -> tuple[Streams, IngestReport]:
     """Everything ingest computes, in memory."""
-    # a column map's [noise] (e.g. ADS-B's metres of position noise) sets the smoothing
-    from ingest.telemetry import _NOISE_KEYS
-
-    settings = dataclasses.replace(
-        settings, **{_NOISE_KEYS[k][1]: v for k, v in getattr(tel, "noise", {}).items()}
-    )
+    # a column map's [noise] (e.g. ADS-B's metres of position noise) is the reconstruction's
+    # prior (tel.noise), used where the data cannot tell
     report = IngestReport(duration_s=float(tel.t[-1] - tel.t[0]), samples_in=len(tel.t), steps=0)
     report.warnings.extend(tel.warnings)
     stages = stages or Stages(quiet=True)
-    with stages.stage("interpolation", 1):
-        traj = fit_motion(tel, settings, report)
+    with stages.stage("reconstruction", 1):
+        traj = fit_motion(tel, settings, report, profile.envelope or TRANSPORT)
     truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages)
     with stages.stage("GNSS synthesis", 1):
         gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
@@ -202,6 +183,7 @@ def build_streams(
         "errors": errors_metadata(errors) | {"baro_bias/h": baro_offset},
         "fit": {k: float(v) for k, v in vars(settings).items()},
         "residuals": {k: v.tolist() for k, v in report.residual_rms.items()},
+        "reconstruction": report.reconstruction.metadata(),
     }
     json.dumps(metadata)  # fail here, not halfway through the MCAP, if something is not JSON
     streams = Streams(
@@ -249,6 +231,7 @@ def ingest_segments(
     stages: Stages | None = None,
     fmt: str = "auto",
     force: bool = True,
+    cache_key: str | None = None,
 ) -> list[tuple[Streams, IngestReport]]:
     """Read any input ``replay`` takes and write one MCAP per segment (:mod:`ingest.segments`).
 
@@ -256,6 +239,7 @@ def ingest_segments(
     file of its own (seed ``seed + i``); a PX4 ULog or an IMU + GNSS CSV (:mod:`ingest.ulog`)
     gives its streams directly. Outputs: ``out`` (default: beside the input), or
     ``NAME-seg{i}of{n}.mcap`` for several segments; ``force=False`` refuses to replace any.
+    ``cache_key`` goes into each file's ``run`` metadata (:mod:`ingest.cache`).
     """
     from ingest.mcap_io import write_mcap
     from ingest.segments import segment_path, split_segments
@@ -280,6 +264,7 @@ def ingest_segments(
                 "segment": i + 1,
                 "segments": n,
                 "columns_sha256": columns_digest(columns),
+                "cache_key": cache_key,
             }
             if n > 1:
                 report.warnings.append(

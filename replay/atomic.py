@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,13 +22,63 @@ def refuse_input_as_output(source: str | Path, out: str | Path) -> None:
 
 
 def refuse_existing(target: str | Path, force: bool) -> None:
-    """An :class:`InputError` when ``target`` exists and ``force`` is False: outputs are kept
-    unless the user says otherwise."""
+    """Check, before any work, that ``target`` can be written: its folder exists and is
+    writable, it is not a folder, and it does not exist unless ``force`` (outputs are kept
+    unless the user says otherwise). An :class:`InputError` otherwise."""
     target = Path(target)
+    folder = target.parent
+    if target.is_dir():
+        raise InputError(
+            "the output is a folder.", "Give a file name, e.g. -o folder/name.rrd.", path=target
+        )
+    if not folder.resolve().is_dir():
+        raise InputError(
+            f"the output's folder {str(folder)!r} does not exist.",
+            "Create it first, or give another path with -o.",
+            path=target,
+        )
+    if not os.access(folder.resolve(), os.W_OK):
+        raise InputError(
+            f"the output's folder {str(folder)!r} is not writable.",
+            "Give a path in a folder you can write to with -o.",
+            path=target,
+        )
     if target.exists() and not force:
         raise InputError(
             "the output file exists already.", "Pass --force to overwrite it.", path=target
         )
+
+
+def _remove_stale(target: Path) -> None:
+    """Temporary files of ``target`` left by a process that no longer runs (a SIGKILL, a power
+    cut): removed, since nothing else ever will."""
+    for tmp in target.parent.glob(f".{target.name}.*.tmp"):
+        pid = tmp.name[len(target.name) + 2 : -len(".tmp")]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def terminate_as_interrupt() -> None:
+    """SIGTERM and SIGHUP (a scheduler, ``timeout``, a closed terminal) end the process as
+    Ctrl-C does, so that every temporary output is removed on the way out."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), handler)
 
 
 @contextlib.contextmanager
@@ -43,6 +94,7 @@ def atomic_output(target: str | Path, force: bool = True) -> Iterator[Path]:
     """
     target = Path(target)
     refuse_existing(target, force)
+    _remove_stale(target)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     try:
         yield tmp

@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
 from rich.markup import escape
 
 from fusion import observability
-from fusion.filter import FilterConfig, default_outage, run_filter
+from fusion.alignment import stationary_end
+from fusion.filter import FilterConfig, default_outage, outage_problem, outage_span, run_filter
 from fusion.result import RunResult
-from fusion.summary import (
-    chi2_band,
-    instrument_rows,
-    navigation_nees,
-    outage_metrics,
-    rms_with_gnss,
-)
+from fusion.summary import Figures, run_figures
 from ingest.imu import Profile, load_profile
 from ingest.pipeline import IngestReport, ingest_segments
 from ingest.streams import Streams
@@ -28,41 +23,8 @@ from replay.atomic import refuse_existing, refuse_input_as_output
 from replay.errors import InputError
 from replay.progress import Stages, console, table
 
-DURATION_UNITS = {"h": 3600.0, "min": 60.0, "m": 60.0, "s": 1.0}
-LENGTH_UNITS = {"km": 1000.0, "nmi": 1852.0, "m": 1.0}
-
-
-def parse_quantity(
-    text: str, units: dict[str, float], what: str, example: str, zero_ok: bool = False
-) -> float:
-    """A positive (or, with ``zero_ok``, non-negative) number with an optional unit suffix from
-    ``units`` (the first matching suffix wins, so list longer ones first), in the base unit;
-    an :class:`InputError` otherwise."""
-    t = text.strip().lower()
-    scale = 1.0
-    for suffix, factor in units.items():
-        if t.endswith(suffix):
-            t, scale = t[: -len(suffix)], factor
-            break
-    try:
-        value = float(t) * scale
-    except ValueError:
-        raise InputError(f"{text!r} is not a {what}.", f"Write it like {example}.") from None
-    if value < 0 or (value == 0 and not zero_ok):
-        raise InputError(f"{text!r} is not positive.", f"A {what} is above 0, like {example}.")
-    return value
-
-
-def parse_duration(text: str) -> float:
-    """``"2000s"``, ``"33min"``, ``"1.5h"`` or a plain number of seconds, to seconds."""
-    return parse_quantity(
-        text, DURATION_UNITS, "duration", '"2000s", "30min" or "1.5h"', zero_ok=True
-    )
-
-
-def parse_length(text: str) -> float:
-    """``"1000m"``, ``"2km"``, ``"1nmi"`` or a plain number of metres, to metres."""
-    return parse_quantity(text, LENGTH_UNITS, "length", '"1000m" or "2km"')
+#: the IMU rate ``replay run`` ingests at (``replay ingest --rate`` may choose another)
+DEFAULT_RATE_HZ = 100.0
 
 
 def ingest_summary(report: IngestReport, timings: bool = True) -> None:
@@ -86,55 +48,54 @@ def ingest_summary(report: IngestReport, timings: bool = True) -> None:
     console.print(table("ingest", ["", "value"], rows))
 
 
-def cached_mcap(source: Path, imu: str, seed: int) -> Path:
-    """Where ``replay run`` keeps the MCAP of a telemetry file (``NAME-IMU-seedN.mcap`` beside
-    it; a record with gaps has one file per segment, see :func:`ingest.segments.segment_paths`)."""
-    return source.with_name(f"{source.stem}-{imu}-seed{seed}.mcap")
-
-
 def load_segments(
     source: Path,
     imu: str,
     seed: int,
     columns: str | None,
     stages: Stages,
-    force: bool = False,
+    rebuild: bool = False,
     fmt: str = "auto",
-) -> list[tuple[Streams, IngestReport | None]]:
-    """Streams of each segment of ``source`` (:mod:`ingest.segments`), in time order: an MCAP
-    is read; a telemetry CSV is ingested, its MCAPs beside it (``NAME-IMU-seedN.mcap``, or
-    ``...-seg1of2.mcap`` ...) reused when up to date; a ULog or IMU + GNSS CSV is read each time
-    (``replay ingest`` makes an MCAP of it)."""
+) -> tuple[list[tuple[Streams, IngestReport | None]], str]:
+    """Streams of each segment of ``source`` (:mod:`ingest.segments`), in time order, and a
+    line saying where they came from: an MCAP is read; a telemetry CSV is ingested into the
+    cache (:mod:`ingest.cache`), or the cached ingest reused while everything it depends on is
+    unchanged (``rebuild`` makes it anew); a ULog or IMU + GNSS CSV is read each time (``replay
+    ingest`` makes an MCAP of it)."""
+    from ingest import cache
     from ingest.mcap_io import read_mcap
-    from ingest.pipeline import columns_digest, ingest_segments
-    from ingest.segments import segment_paths
     from ingest.ulog import detect_format, read_imu_log
 
     if source.suffix.lower() == ".mcap" and fmt == "auto":
         with stages.stage("MCAP read", 1):
-            return [(read_mcap(source), None)]
+            return [(read_mcap(source), None)], f"{source} (read)"
     if not source.exists():
         raise InputError("the file does not exist.", "Check the path.", path=source)
-    mcap = cached_mcap(source, imu, seed)
     kind = detect_format(source, fmt)
     if kind != "telemetry":
-        return [read_imu_log(source, kind, stages=stages)]
-    cached = segment_paths(mcap)
-    if cached and not force and all(p.stat().st_mtime >= source.stat().st_mtime for p in cached):
-        with stages.stage("MCAP read (reused)", 1):
-            parts = [read_mcap(p) for p in cached]
-        digest = hashlib.sha256(source.read_bytes()).hexdigest()
-        name = load_profile(imu).name
-        mapped = columns_digest(columns)
-        if all(
-            s.metadata.get("run", {}).get("input_sha256") == digest
-            and s.metadata.get("run", {}).get("columns_sha256") == mapped
-            and s.metadata.get("profile", {}).get("name") == name
-            and s.metadata.get("run", {}).get("seed") == seed + i
-            for i, s in enumerate(parts)
-        ):
-            return [(s, None) for s in parts]
-    return ingest_segments(source, mcap, imu=imu, seed=seed, columns=columns, stages=stages)
+        return [read_imu_log(source, kind, stages=stages)], f"{source} ({kind}, read)"
+    key = cache.cache_key(source, columns, imu, seed, DEFAULT_RATE_HZ)
+    mcap = cache.cache_path(source, imu, seed, key)
+    if not rebuild:
+        with stages.stage("MCAP read (cache)", 1):
+            parts = cache.lookup(mcap, key)
+        if parts is not None:
+            return [(s, None) for s in parts], _where(parts, mcap, "reused")
+    mcap.parent.mkdir(parents=True, exist_ok=True)
+    made = ingest_segments(
+        source, mcap, imu=imu, seed=seed, columns=columns, stages=stages, cache_key=key
+    )
+    if mcap.parent == cache.user_cache_dir():
+        cache.prune()
+    return made, _where([s for s, _ in made], mcap, "written")
+
+
+def _where(parts: list[Streams], mcap: Path, how: str) -> str:
+    """The cache line of the closing table: the file(s), their size, reused or written."""
+    from ingest.segments import segment_paths
+
+    paths = segment_paths(mcap) or [mcap]
+    return f"{', '.join(_size(p) for p in paths)}, {how}"
 
 
 def run_one(
@@ -189,74 +150,30 @@ def run_summary(
     (``timings``, s) and where the outputs went (``outputs``, name to text)."""
     for w in result.properties.get("warnings", []):
         console.print(f"[yellow]warning:[/] {escape(w)}")
-    rows = []
-    for o in outage_metrics(result):
-        rows.append(
-            [
-                f"outage {o['start_s']:.0f}-{o['end_s']:.0f} s: radial error at end",
-                f"{o['radial_end_m']:.1f} m (1σ {o['sigma_end_m']:.1f} m)",
-            ]
-        )
-        rows.append(["  max radial error within", f"{o['radial_max_m']:.1f} m"])
-    rms = rms_with_gnss(result)
-    rows.append(["RMS with GNSS: position N H E", _fmt(rms["position"], "m")])
-    rows.append(["RMS with GNSS: velocity N H E", _fmt(rms["velocity"], "m/s")])
-    rows.append(
-        ["RMS with GNSS: heading pitch roll", _fmt(np.degrees(rms["attitude"]) * 60, "arcmin")]
-    )
-    nees = navigation_nees(result)
-    lo, hi = chi2_band(9)
-    rows.append(
-        [
-            "navigation NEES: mean, inside 95 % band",
-            f"{np.mean(nees):.2f}, {np.mean((nees > lo) & (nees < hi)) * 100:.0f} %",
-        ]
-    )
-    al = result.properties.get("alignment", {})
-    if al.get("alignment_s"):
-        rows.append(
-            [
-                "alignment: heading error left",
-                f"{np.degrees(al['heading_error_rad']) * 60:.2f} arcmin (method's "
-                f"eps_E/(W cos phi): {np.degrees(al['heading_error_method_rad']) * 60:.2f})",
-            ]
-        )
-    for k, v in (timings or {}).items():
-        rows.append([f"time: {k}", f"{v:.2f} s"])
-    for k, v in (outputs or {}).items():
-        rows.append([f"output: {k}", v])
-    inst = [
-        [n, u, f"{t:+.4g}", f"{e:+.4g}", f"{s:.3g}"] for n, u, t, e, s in instrument_rows(result)
-    ]
+    rows = [[f"time: {k}", f"{v:.2f} s"] for k, v in (timings or {}).items()]
+    rows += [[f"output: {k}", v] for k, v in (outputs or {}).items()]
+    print_figures(run_figures(result), console, rows)
+
+
+def print_figures(fig: Figures, out: Console, extra_rows: list[list[str]] | None = None) -> None:
+    """The instrument table, then the run table (figures, then ``extra_rows``), on ``out``:
+    the one rendering of :func:`recordings.report.summary_rows`, for run and report."""
+    from recordings import report
+
+    inst, rows = report.summary_rows(fig)
     # the instrument errors first, so that the run's table (errors, times, outputs) ends it
-    console.print(
-        table("instrument errors at the end", ["state", "unit", "truth", "estimate", "σ"], inst)
-    )
-    console.print(table("run", ["", "value"], rows))
-
-
-def _fmt(v: np.ndarray, unit: str) -> str:
-    return " ".join(f"{x:.3f}" for x in v) + f" {unit}"
+    out.print(table(report.INSTRUMENT_TITLE, report.INSTRUMENT_COLUMNS, inst))
+    out.print(table(report.RUN_TITLE, report.RUN_COLUMNS, rows + (extra_rows or [])))
 
 
 def compare_summary(results: dict[str, RunResult]) -> None:
     """The four filter variants side by side."""
     rows = []
     for label, res in results.items():
-        outs = outage_metrics(res)
-        rms = rms_with_gnss(res)
-        end = outs[0]["radial_end_m"] if outs else float("nan")
-        mx = outs[0]["radial_max_m"] if outs else float("nan")
-        sig = outs[0]["sigma_end_m"] if outs else float("nan")
-        rows.append(
-            [
-                label,
-                f"{end:.1f}",
-                f"{sig:.1f}",
-                f"{mx:.1f}",
-                f"{np.hypot(rms['position'][0], rms['position'][2]):.2f}",
-            ]
-        )
+        fig = run_figures(res)
+        o = fig.outages[0] if fig.outages else None
+        end, sig, mx = (o.radial_end_m, o.sigma_end_m, o.radial_max_m) if o else (np.nan,) * 3
+        rows.append([label, f"{end:.1f}", f"{sig:.1f}", f"{mx:.1f}", f"{fig.rms_horizontal_m:.2f}"])
     console.print(
         table(
             "filter variants on the same data",
@@ -272,15 +189,40 @@ def compare_summary(results: dict[str, RunResult]) -> None:
     )
 
 
-def outages_from_args(streams: Streams, lengths: list[str], starts: list[str]):
-    windows = []
+def outages_from_args(
+    parts: list[Streams], lengths: list[float], starts: list[float]
+) -> tuple[tuple[float, float], ...]:
+    """The outage windows of ``--outage`` / ``--outage-start`` (s, already parsed), each checked
+    to lie in the airborne part of a segment after its alignment; a default start centres the
+    window in the airborne part of the longest segment."""
+    if len(starts) > len(lengths):
+        raise InputError(
+            f"{len(starts)} --outage-start but {len(lengths)} --outage.",
+            "Give each start its outage length, e.g. --outage 600s --outage-start 3600.",
+        )
+    spans = [outage_span(s.gnss.t, s.gnss.h, stationary_end(s.gnss)) for s in parts]
+    longest = max(parts, key=lambda s: s.duration)
+    windows: list[tuple[float, float]] = []
     for i, length in enumerate(lengths):
-        dur = parse_duration(length)
-        if i < len(starts):
-            a = parse_duration(starts[i])
-            windows.append((a, a + dur))
-        else:
-            windows.append(default_outage(streams, dur))
+        w = (starts[i], starts[i] + length) if i < len(starts) else default_outage(longest, length)
+        problems = [outage_problem(w, span) for span in spans]
+        if all(problems):
+            valid = ", ".join(f"{lo:.0f}-{hi:.0f} s" for lo, hi in spans if hi > lo) or "none"
+            raise InputError(
+                f"{problems[0]}.",
+                "An outage must lie wholly in the airborne part of the record after the "
+                f"alignment (s since the first sample: {valid}); shorten it or move "
+                "--outage-start.",
+                where=f"option --outage {length:g}s"
+                + (f" --outage-start {starts[i]:g}" if i < len(starts) else ""),
+            )
+        for a, b in windows:
+            if w[0] < b and a < w[1]:
+                raise InputError(
+                    f"the outages {a:.0f}-{b:.0f} s and {w[0]:.0f}-{w[1]:.0f} s overlap.",
+                    "Give windows that do not overlap (or one longer outage).",
+                )
+        windows.append(w)
     return tuple(windows)
 
 
@@ -292,12 +234,18 @@ def cmd_run(args) -> int:
     profile = load_profile(args.imu)
     t_start = time.perf_counter()
     with Stages(quiet=args.quiet) as stages:
-        parts = load_segments(
-            source, args.imu, args.seed, args.columns, stages, fmt=getattr(args, "format", "auto")
+        parts, cache_line = load_segments(
+            source,
+            args.imu,
+            args.seed,
+            args.columns,
+            stages,
+            rebuild=args.rebuild,
+            fmt=getattr(args, "format", "auto"),
         )
-        # default outages in the longest segment; provenance from the first
-        streams = max((s for s, _ in parts), key=lambda s: s.duration)
-        outages = outages_from_args(streams, args.outage or [], args.outage_start or [])
+        outages = outages_from_args(
+            [s for s, _ in parts], args.outage or [], args.outage_start or []
+        )
         config = FilterConfig.from_options(args, outages, args.seed)
         result = run_segments(parts, profile, config, stages)
         with stages.stage("mu, mu_i", 1):
@@ -335,14 +283,7 @@ def cmd_run(args) -> int:
     reports = [report for _, report in parts if report is not None]
     for report in reports:
         ingest_summary(report, timings=False)
-    outputs = {}
-    if any(r.output for r in reports):
-        outputs["MCAP"] = ", ".join(_size(r.output) for r in reports if r.output)
-    elif not reports and source.suffix.lower() != ".mcap":
-        from ingest.segments import segment_paths
-
-        reused = segment_paths(cached_mcap(source, args.imu, args.seed))
-        outputs["MCAP (reused)"] = ", ".join(_size(path) for path in reused)
+    outputs = {"MCAP": cache_line}
     outputs["recording"] = _size(out)
     run_summary(result, stages.timings | {"total (wall)": total}, outputs)
     if smoothed is not None:
@@ -414,10 +355,51 @@ def cmd_ingest(args) -> int:
     return 0
 
 
-def cmd_report(args) -> int:
-    from recordings.report import summary
+def cmd_cache(args) -> int:
+    """``replay cache [--clear]``: the user cache folder's MCAP files (used where an input's own
+    folder is not writable), or remove them all."""
+    from ingest import cache
 
-    print(summary(args.recording), end="")  # the report is the output: stdout, not the log
+    files = cache.entries()
+    folder = cache.user_cache_dir()
+    total = sum(p.stat().st_size for p in files)
+    if args.clear:
+        for p in files:
+            p.unlink(missing_ok=True)
+        console.print(f"removed {len(files)} files ({total / 1e6:.1f} MB) from {folder}")
+        return 0
+    rows = [[p.name, f"{p.stat().st_size / 1e6:.1f} MB"] for p in files]
+    rows.append(["total", f"{total / 1e6:.1f} MB of {cache.CACHE_CAP_BYTES / 1e9:.1f} GB"])
+    console.print(table(f"cache {folder}", ["file", "size"], rows))
+    return 0
+
+
+def cmd_report(args) -> int:
+    """``replay report RUN.rrd [--json]``: the run's summary from its recording alone, on
+    stdout (it is the output, not the log): the tables of ``replay run``, or with ``--json``
+    the figures and the provenance as JSON."""
+    from recordings import report
+
+    fig, meta = report.read_figures(args.recording)
+    if getattr(args, "json", False):
+        print(json.dumps(report.as_json(fig, meta), indent=2))
+        return 0
+    out = Console(width=console.width)  # stdout, as wide as the log's console
+    out.print(table(report.PROVENANCE_TITLE, ["", "value"], report.provenance_rows(meta)))
+    print_figures(fig, out)
+    return 0
+
+
+def cmd_export(args) -> int:
+    """``replay export RUN.rrd -o RUN.parquet|RUN.csv [--force]``: every series of a recording
+    as one table (:mod:`recordings.export`)."""
+    from recordings import export
+
+    source, out = Path(args.recording), Path(args.output)
+    refuse_input_as_output(source, out)
+    refuse_existing(out, args.force)
+    frame = export.write(source, out, force=args.force)
+    console.print(f"{source} -> {_size(out)}: {len(frame)} rows, {len(frame.columns)} columns")
     return 0
 
 

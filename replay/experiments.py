@@ -68,6 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
+from replay import options
 from replay.atomic import refuse_existing
 from replay.errors import InputError
 
@@ -189,8 +190,6 @@ def parse_config(
     doc: dict, defaults: RunConfig = RunConfig(), path: Path | None = None, where: str = ""
 ) -> RunConfig:
     """A configuration from TOML keys over ``defaults`` (durations as "2000s" or seconds)."""
-    from replay.commands import parse_duration
-
     unknown = set(doc) - _CONFIG_KEYS
     if unknown:
         raise InputError(
@@ -201,41 +200,41 @@ def parse_config(
         )
     values = {}
     for key, value in doc.items():
-        if key in ("outage", "outage_start"):
-            if key == "outage_start" and (value is None or value == "default"):
-                values[key] = None
-                continue
-            values[key] = value if isinstance(value, int | float) else parse_duration(str(value))
-            values[key] = float(values[key])
-        elif key in ("q_scale", "r_scale", "p0_scale"):
-            if not isinstance(value, int | float) or value <= 0:
-                raise InputError(
-                    f"{key} = {value!r} is not a positive number.",
-                    "Give a factor like 0.1 or 10.",
-                    path=path,
-                    where=where or None,
-                )
-            values[key] = float(value)
-        elif key == "states":
-            if value not in (15, 33):
-                raise InputError(
-                    f"states = {value!r}.", "Use 33 or 15.", path=path, where=where or None
-                )
-            values[key] = int(value)
-        elif key == "tuning":
-            if value not in ("theoretical", "recommended"):
-                raise InputError(
-                    f"tuning = {value!r}.",
-                    'Use "theoretical" or "recommended".',
-                    path=path,
-                    where=where or None,
-                )
-            values[key] = value
-        elif key in ("smooth", "open_loop", "baro"):
-            values[key] = bool(value)
+        at = f"key '{key}'" + (f" in {where}" if where else "")
+        if key == "label":
+            values[key] = options.parse("label", value, at, path)
+        elif key == "outage" and value in (0, "0", "none"):
+            values[key] = 0.0  # a configuration without an outage
+        elif key == "outage_start" and value == "default":
+            values[key] = None
         else:
-            values[key] = str(value)
+            values[key] = options.parse(key, value, at, path)
     return replace(defaults, **values)
+
+
+def check_outages(telemetry, configs: list[RunConfig]) -> None:
+    """Every configuration's outage lies in the airborne part of the record (the rule of
+    ``replay run``, :func:`fusion.filter.outage_span`), checked on the telemetry before any
+    run starts."""
+    from fusion.filter import outage_problem, outage_span
+
+    tel = telemetry
+    # an airborne part starts after any alignment on the ground; a record without one is a
+    # ground test, checked against the whole record (the run checks it again, aligned)
+    span = outage_span(tel.t, tel.h)
+    for c in configs:
+        if c.outage <= 0:
+            continue
+        if c.outage_start is None:
+            continue  # centred by the run itself, in the same airborne part
+        problem = outage_problem((c.outage_start, c.outage_start + c.outage), span)
+        if problem:
+            raise InputError(
+                f"configuration {c.label or auto_label(c)!r}: {problem}.",
+                "An outage must lie wholly in the airborne part of the record after the "
+                f"alignment ({span[0]:.0f}-{span[1]:.0f} s since the first sample).",
+                path=tel.source,
+            )
 
 
 @dataclass(frozen=True)
@@ -338,13 +337,7 @@ def failed_row(run: Run, exc: BaseException) -> dict:
 def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
     """Filter (and smooth) one configuration on ``streams``; the row of figures."""
     from fusion.filter import FilterConfig, default_outage, run_filter
-    from fusion.summary import (
-        chi2_band,
-        horizontal_sigma,
-        navigation_nees,
-        outage_metrics,
-        rms_with_gnss,
-    )
+    from fusion.summary import horizontal_sigma, navigation_nees, run_figures
 
     c = run.config
     outages: tuple[tuple[float, float], ...] = ()
@@ -362,19 +355,16 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
         "time_filter_cpu_s": time.thread_time() - c0,
     }
     nan = float("nan")
-    radial = res.errors()["radial"]
-    sig_h = horizontal_sigma(res)
-    outs = outage_metrics(res)
-    if outs:
-        o = outs[0]
-        inside = (res.t >= o["start_s"]) & (res.t < o["end_s"])
+    fig = run_figures(res)  # the figures `replay run` prints and `replay report` reads back
+    if fig.outages:
+        o = fig.outages[0]
         row |= {
-            "outage_start_s": o["start_s"],
-            "outage_end_s": o["end_s"],
-            "radial_end_m": o["radial_end_m"],
-            "radial_max_m": o["radial_max_m"],
-            "radial_rms_m": float(np.sqrt(np.mean(radial[inside] ** 2))),
-            "sigma_end_m": o["sigma_end_m"],
+            "outage_start_s": o.start_s,
+            "outage_end_s": o.end_s,
+            "radial_end_m": o.radial_end_m,
+            "radial_max_m": o.radial_max_m,
+            "radial_rms_m": o.radial_rms_m,
+            "sigma_end_m": o.sigma_end_m,
         }
     else:
         row |= dict.fromkeys(
@@ -388,15 +378,14 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
             ),
             nan,
         )
-    rms = rms_with_gnss(res)
-    nees = navigation_nees(res)
-    lo, hi = chi2_band(9)
     row |= {
-        "rms_horizontal_m": float(np.hypot(rms["position"][0], rms["position"][2])),
-        "rms_up_m": float(rms["position"][1]),
-        "rms_velocity_horizontal_mps": float(np.hypot(rms["velocity"][0], rms["velocity"][2])),
-        "nees_mean": float(np.mean(nees)),
-        "nees_in_band": float(np.mean((nees > lo) & (nees < hi))),
+        "rms_horizontal_m": fig.rms_horizontal_m,
+        "rms_up_m": fig.rms_position_m[1],
+        "rms_velocity_horizontal_mps": float(
+            np.hypot(fig.rms_velocity_mps[0], fig.rms_velocity_mps[2])
+        ),
+        "nees_mean": fig.nees_mean,
+        "nees_in_band": fig.nees_in_band,
     }
     if c.smooth:
         from fusion.smoother import as_result, outage_comparison, smooth
@@ -417,7 +406,8 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
                 "smooth_sigma_max_m": cmp[0]["smoother_sigma_max_m"],
             }
     if curves:
-        row["_curves"] = {"t": res.t.copy(), "radial": radial.copy(), "sigma": sig_h.copy()}
+        radial, sig_h = res.errors()["radial"], horizontal_sigma(res)
+        row["_curves"] = {"t": res.t.copy(), "radial": radial, "sigma": sig_h}
     return row
 
 
@@ -933,6 +923,7 @@ def plan(
     from ingest.imu import load_profile
 
     configs = [c.with_label() for c in configs]
+    check_outages(telemetry, configs)
     labels = []
     for c in configs:
         if c.label in labels:
@@ -1167,15 +1158,26 @@ def read_spec(path: str | Path) -> SweepSpec:
         )
     if "input" not in doc:
         raise InputError("no input.", 'Add input = "flight.csv" (relative to the spec).', path=path)
-    inp = (path.parent / doc["input"]).resolve()
+    inp = (path.parent / options.parse("input", doc["input"], "key 'input'", path)).resolve()
+    if "columns" in doc:
+        options.parse("columns", doc["columns"], "key 'columns'", path)
     seeds_doc = doc.get("seeds", 1)
-    if isinstance(seeds_doc, int):
+
+    def whole(v: object, low: int) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
+    if whole(seeds_doc, 1):
         seeds = list(range(seeds_doc))
-    elif isinstance(seeds_doc, list) and all(isinstance(s, int) for s in seeds_doc):
+    elif isinstance(seeds_doc, list) and seeds_doc and all(whole(s, 0) for s in seeds_doc):
         seeds = list(seeds_doc)
-    elif isinstance(seeds_doc, dict) and set(seeds_doc) <= {"start", "count"}:
-        start = int(seeds_doc.get("start", 0))
-        seeds = list(range(start, start + int(seeds_doc.get("count", 1))))
+    elif (
+        isinstance(seeds_doc, dict)
+        and set(seeds_doc) <= {"start", "count"}
+        and whole(seeds_doc.get("start", 0), 0)
+        and whole(seeds_doc.get("count", 1), 1)
+    ):
+        start = seeds_doc.get("start", 0)
+        seeds = list(range(start, start + seeds_doc.get("count", 1)))
     else:
         raise InputError(
             f"seeds = {seeds_doc!r}.",
@@ -1186,6 +1188,13 @@ def read_spec(path: str | Path) -> SweepSpec:
     defaults = parse_config(doc.get("defaults", {}), RunConfig(), path, "[defaults]")
     configs = []
     grid = doc.get("grid", {})
+    if "grid" in doc and (not isinstance(grid, dict) or not grid):
+        raise InputError(
+            "the [grid] is empty.",
+            "Give it keys with lists of values (q_scale = [0.1, 1.0]), or leave it out.",
+            path=path,
+            where="[grid]",
+        )
     if grid:
         for k, v in grid.items():
             if not isinstance(v, list) or not v:
@@ -1268,9 +1277,23 @@ def _cpu_seconds(rows: list[dict]) -> float:
     return work + sum(ingest.values())
 
 
+def _single_outage(args) -> tuple[float, float | None]:
+    """compare's one outage (default 2000 s) and its start (None: centred)."""
+    lengths, starts = args.outage or [2000.0], args.outage_start or []
+    if len(lengths) > 1 or len(starts) > 1:
+        raise InputError(
+            "compare takes one outage window.",
+            "Give --outage (and --outage-start) once; use a sweep for several.",
+        )
+    if len(starts) > len(lengths) or (starts and not args.outage):
+        raise InputError(
+            "--outage-start without --outage.", "Give the outage length too, e.g. --outage 600s."
+        )
+    return lengths[0], (starts[0] if starts else None)
+
+
 def cmd_compare(args) -> int:
     from ingest.telemetry import read_telemetry
-    from replay.commands import parse_duration
     from replay.progress import console
 
     source = Path(args.input)
@@ -1286,14 +1309,11 @@ def cmd_compare(args) -> int:
             "Give a telemetry CSV (its IMU and GNSS are simulated for every seed).",
             path=source,
         )
-    if args.runs < 1:
-        raise InputError(f"--runs {args.runs}.", "Give at least one run.")
     csv_out = Path(args.output) if args.output else source.with_name(f"{source.stem}-compare.csv")
     rrd_out = Path(args.rrd) if args.rrd else source.with_name(f"{source.stem}-compare.rrd")
     refuse_existing(csv_out, args.force)
     refuse_existing(rrd_out, args.force)
-    outage = parse_duration(args.outage)
-    start = parse_duration(args.outage_start) if args.outage_start else None
+    outage, start = _single_outage(args)
     data_imu = args.data_imu or args.imu
     configs = compare_configs(outage, start, args.imu, data_imu, smooth=args.smooth)
     defaults = replace(configs[0], label="", states=33, tuning="theoretical")

@@ -34,7 +34,7 @@ gyro and accelerometer scale factor, gyro and accelerometer misalignment) the wo
 per unit error over time and over the chosen motions, ``peak_k`` (RSS over the kind's axes);
 the bound is shared equally in RSS over the six kinds at a containment of 95 % for a circular
 normal error, ``sigma_k = bound / (kappa sqrt(6) peak_k)``, ``kappa = sqrt(-ln 0.05)``
-(:func:`fusion.observability.allocate`). Forward check: free-inertial SINS runs with every
+(:func:`fusion.error_budget.allocate`). Forward check: free-inertial SINS runs with every
 component drawn from N(0, sigma_k^2), injected into the ideal increments as ``(I + E) true +
 bias dt``, against the error-free SINS; and the linear model on the same draws.
 """
@@ -51,7 +51,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import filter as kf
+from fusion import error_budget as eb
 from fusion import observability as ob
+from fusion import observability_classes as classes
 from fusion.filter import FilterConfig, run_filter
 from fusion.result import RunResult
 from fusion.rotation import wrap_pi
@@ -524,13 +526,12 @@ def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
 
 
 def cmd_observability(args) -> int:
-    from replay.commands import parse_duration
 
     out = Path(args.output)
     rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
     for p in (out, rrd):
         refuse_existing(p, args.force)
-    duration = parse_duration(args.duration)
+    duration = args.duration
     profile = load_profile(args.imu)
     t0 = time.perf_counter()
     with Stages(quiet=args.quiet) as stages:
@@ -575,7 +576,7 @@ class Response:
 
     @property
     def shares(self) -> NDArray:
-        return ob.error_shares(self.radial)
+        return eb.error_shares(self.radial)
 
     @property
     def per_unit(self) -> NDArray:
@@ -610,11 +611,11 @@ def free_inertial_response(
     f = ob.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
     phi = ob.rk4_transitions(f, step)
     sigma_all = ob.prior_sigma(profile, layout, float(mo.lat[0]), float(mo.h[0]))
-    names, x0 = ob.instrument_unit_states(layout, sigma_all)
+    names, x0 = eb.instrument_unit_states(layout, sigma_all)
     if align_s > 0:
         x0 = x0 + _alignment_response(traj, t0, align_s, layout, names, x0)
-    x = ob.propagate(phi, x0)
-    radial = ob.radial_error(x, mo.lat[::2], mo.h[::2], layout)
+    x = eb.propagate(phi, x0)
+    radial = eb.radial_error(x, mo.lat[::2], mo.h[::2], layout)
     sigma = np.array([sigma_all[layout.names.index(n)] for n in names])
     return Response(label, nodes[::2] - t0, names, sigma, radial)
 
@@ -704,7 +705,7 @@ def sensitivity_conditions(
 
 def dominant_kind(resp: Response) -> str:
     """The error kind with the largest share of the radial error."""
-    totals = ob.kind_totals(resp.names, resp.shares)
+    totals = eb.kind_totals(resp.names, resp.shares)
     return max(totals, key=totals.get)
 
 
@@ -731,27 +732,26 @@ def _sensitivity_rows(responses: list[Response], short: bool = False) -> list[li
     rows = []
     for i, n in enumerate(names):
         rows.append([method_label(n) if short else n] + [f"{r.shares[i]:.2f}" for r in responses])
-    for kind, label in ob.ERROR_KINDS.items():
-        totals = [f"{ob.kind_totals(r.names, r.shares)[kind]:.1f}" for r in responses]
+    for kind, label in eb.ERROR_KINDS.items():
+        totals = [f"{eb.kind_totals(r.names, r.shares)[kind]:.1f}" for r in responses]
         rows.append([f"all {label}" if short else f"all {kind}"] + totals)
     rows.append(["RSS end, m"] + [f"{np.sqrt(np.sum(r.radial[-1] ** 2)):.0f}" for r in responses])
-    rows.append(["dominant"] + [ob.ERROR_KINDS[dominant_kind(r)] for r in responses])
+    rows.append(["dominant"] + [eb.ERROR_KINDS[dominant_kind(r)] for r in responses])
     return rows
 
 
 def cmd_sensitivity(args) -> int:
-    from replay.commands import parse_duration
 
     out = Path(args.output)
     rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
     for p in (out, rrd):
         refuse_existing(p, args.force)
-    duration = parse_duration(args.duration)
+    duration = args.duration
     profile = load_profile(args.imu)
     flight = (
         Path(args.flight) if args.flight else (BUNDLED_FLIGHT if BUNDLED_FLIGHT.exists() else None)
     )
-    start = parse_duration(args.flight_start) if args.flight_start else None
+    start = args.flight_start
     t0 = time.perf_counter()
     with Stages(quiet=args.quiet) as stages, stages.stage("propagation", 1):
         responses = sensitivity_conditions(duration, profile, flight, start)
@@ -774,7 +774,7 @@ def cmd_sensitivity(args) -> int:
     claim = drift_dominates(responses)
     held = [k for k, v in claim.items() if v]
     others = [
-        f"{r.label}: {ob.ERROR_KINDS[dominant_kind(r)]}" for r in responses if not claim[r.label]
+        f"{r.label}: {eb.ERROR_KINDS[dominant_kind(r)]}" for r in responses if not claim[r.label]
     ]
     console.print(
         f"method's claim 'gyro drift dominates for sensors of one accuracy class': holds in "
@@ -807,7 +807,7 @@ def _sensitivity_rrd(path: Path, responses: list[Response], rows, heads) -> None
             for i, r in enumerate(responses):
                 base = f"sensitivity/{i}_{r.label.split()[0]}"
                 rec.log(f"{base}/dr_star_percent", rr.BarChart(r.shares), static=True)
-                totals = ob.kind_totals(r.names, r.shares)
+                totals = eb.kind_totals(r.names, r.shares)
                 rec.log(
                     f"{base}/by_kind_percent",
                     rr.BarChart(np.array(list(totals.values()))),
@@ -900,23 +900,22 @@ def verify(
         d_n = (pos[:, 0] - nominal[:, 0]) * (m + nominal[:, 2])
         d_e = wrap_pi(pos[:, 1] - nominal[:, 1]) * (n + nominal[:, 2]) * np.cos(nominal[:, 0])
         errs.append(float(np.hypot(d_n, d_e).max()))
-        x = ob.propagate(phi, x0[:, None])
-        lins.append(float(ob.radial_error(x, mo.lat[::2], mo.h[::2], lay).max()))
+        x = eb.propagate(phi, x0[:, None])
+        lins.append(float(eb.radial_error(x, mo.lat[::2], mo.h[::2], lay).max()))
     return Verification(name, np.array(errs), np.array(lins))
 
 
 def cmd_requirements(args) -> int:
     from fusion.states import BLOCKS
-    from replay.commands import parse_duration, parse_length
 
-    bound = parse_length(args.max_error)
-    duration = parse_duration(args.duration)
+    bound = args.max_error
+    duration = args.duration
     names = motion_names(args.motions)
     profile = load_profile(args.imu)
     out = Path(args.output)
     refuse_existing(out, args.force)
     t0 = time.perf_counter()
-    peaks: dict[str, float] = {k: 0.0 for k in ob.ERROR_KINDS}
+    peaks: dict[str, float] = {k: 0.0 for k in eb.ERROR_KINDS}
     worst: dict[str, str] = {}
     trajs = {}
     with Stages(quiet=args.quiet) as stages:
@@ -924,11 +923,11 @@ def cmd_requirements(args) -> int:
             for name in names:
                 trajs[name] = motion_trajectory(name, duration)
                 resp = free_inertial_response(trajs[name], 0.0, duration, profile, name)
-                for kind, peak in ob.kind_peaks(resp.names, resp.per_unit).items():
+                for kind, peak in eb.kind_peaks(resp.names, resp.per_unit).items():
                     if peak > peaks[kind]:
                         peaks[kind], worst[kind] = peak, name
                 advance()
-        sig = ob.allocate(peaks, bound)
+        sig = eb.allocate(peaks, bound)
         with stages.stage("SINS verification", len(names)) as advance:
             checks = []
             for name in names:
@@ -937,7 +936,7 @@ def cmd_requirements(args) -> int:
     total = time.perf_counter() - t0
     prof_sig = profile.sigmas()
     rows = []
-    for kind, label in ob.ERROR_KINDS.items():
+    for kind, label in eb.ERROR_KINDS.items():
         blk = BLOCKS[kind]
         rows.append(
             [
@@ -948,11 +947,11 @@ def cmd_requirements(args) -> int:
                 worst.get(kind, "-"),
             ]
         )
-    kappa = ob.containment_factor()
+    kappa = eb.containment_factor()
     console.print(
         table(
             f"accuracy requirements: horizontal error <= {bound:.0f} m over {duration:.0f} s "
-            f"({ob.CONTAINMENT:.0%}, RSS, equal allocation over {len(ob.ERROR_KINDS)} kinds)",
+            f"({eb.CONTAINMENT:.0%}, RSS, equal allocation over {len(eb.ERROR_KINDS)} kinds)",
             ["error kind", "largest 1 sigma", f"profile {profile.name}", "ratio", "worst motion"],
             rows,
         )
@@ -977,13 +976,13 @@ def cmd_requirements(args) -> int:
     )
     console.print(
         f"{np.mean(all_err <= bound):.0%} of {len(all_err)} runs stay within {bound:.0f} m "
-        f"(design: {ob.CONTAINMENT:.0%} at each instant, kappa = {kappa:.2f}); "
+        f"(design: {eb.CONTAINMENT:.0%} at each instant, kappa = {kappa:.2f}); "
         f"largest {all_err.max():.0f} m. Time {total:.1f} s."
     )
     with open(out, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["kind", "sigma_max_si", "display_unit", "sigma_max_display", "worst_motion"])
-        for kind in ob.ERROR_KINDS:
+        for kind in eb.ERROR_KINDS:
             blk = BLOCKS[kind]
             w.writerow(
                 [

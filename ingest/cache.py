@@ -1,0 +1,129 @@
+"""The MCAP cache of ``replay run``: a telemetry file's ingest, reused only while nothing it
+depends on has changed.
+
+An entry is keyed by a SHA-256 over everything the data depend on — the input's bytes, the
+column map's and the IMU profile's *contents*, the seed, the output rate and the source of the
+code that synthesises them (:func:`code_digest`) — and the key is stored in the MCAP's ``run``
+metadata. An entry is served only when every segment file reads back whole (a truncated or
+foreign MCAP is rebuilt) and carries the same key; an edited profile, map or input, or a new
+version of ingest, rebuilds it. Entries sit beside the input (``NAME-PROFILE-seedN.mcap``);
+where that folder is not writable (read-only storage), in the user cache folder
+(:func:`user_cache_dir`), where the oldest entries are removed beyond :data:`CACHE_CAP_BYTES`.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+
+from ingest.segments import segment_paths
+from ingest.streams import Streams
+
+#: bytes the user cache folder may hold before its oldest entries go (env REPLAY_CACHE_MAX_GB)
+CACHE_CAP_BYTES = int(float(os.environ.get("REPLAY_CACHE_MAX_GB", "5")) * 1e9)
+#: the packages whose source decides what ingest writes
+_CODE = ("ingest", "fusion")
+
+
+def user_cache_dir() -> Path:
+    """``$REPLAY_CACHE_DIR``, else ``$XDG_CACHE_HOME/replay``, else ``~/.cache/replay``."""
+    if os.environ.get("REPLAY_CACHE_DIR"):
+        return Path(os.environ["REPLAY_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "replay"
+
+
+@functools.cache
+def code_digest() -> str:
+    """SHA-256 over the Python source of ingest and fusion (a new version rebuilds the cache)."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for package in _CODE:
+        for path in sorted((root / package).rglob("*.py")):
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def cache_key(
+    source: Path, columns: str | Path | None, imu: str | Path, seed: int, rate_hz: float
+) -> str:
+    """The key of one ingest: SHA-256 of its inputs' contents and settings."""
+    from ingest.imu import load_profile
+    from ingest.telemetry import load_column_map
+
+    profile = load_profile(imu)
+    doc = {
+        "input": hashlib.sha256(Path(source).read_bytes()).hexdigest(),
+        "columns": None
+        if columns is None
+        else hashlib.sha256(Path(load_column_map(columns).source).read_bytes()).hexdigest(),
+        "profile": hashlib.sha256(Path(profile.source).read_bytes()).hexdigest(),
+        "seed": seed,
+        "rate_hz": rate_hz,
+        "code": code_digest(),
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def _slug(imu: str | Path) -> str:
+    """A file-name-safe name of a profile (``prof/my.toml`` -> ``my``)."""
+    name = Path(str(imu)).stem if str(imu).endswith(".toml") else str(imu)
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "profile"
+
+
+def cache_path(source: Path, imu: str | Path, seed: int, key: str) -> Path:
+    """Where the entry of ``source`` goes: beside it, or in :func:`user_cache_dir` when its
+    folder is not writable."""
+    name = f"{source.stem}-{_slug(imu)}-seed{seed}"
+    if os.access(source.resolve().parent, os.W_OK):
+        return source.with_name(f"{name}.mcap")
+    return user_cache_dir() / f"{name}-{key[:16]}.mcap"
+
+
+def lookup(path: Path, key: str) -> list[Streams] | None:
+    """The streams of every segment of the entry at ``path`` if all read back whole and carry
+    ``key``; else None (to be rebuilt)."""
+    from ingest.mcap_io import read_mcap
+    from replay.errors import InputError
+
+    paths = segment_paths(path)
+    if not paths:
+        return None
+    parts = []
+    for p in paths:
+        try:
+            streams = read_mcap(p)
+        except InputError:  # truncated, damaged or not ours
+            return None
+        if streams.metadata.get("run", {}).get("cache_key") != key:
+            return None
+        parts.append(streams)
+    return parts
+
+
+def entries(folder: Path | None = None) -> list[Path]:
+    """The MCAP files in the user cache folder, oldest first."""
+    folder = folder or user_cache_dir()
+    if not folder.is_dir():
+        return []
+    return sorted(folder.glob("*.mcap"), key=lambda p: p.stat().st_mtime)
+
+
+def prune(cap: int = CACHE_CAP_BYTES, folder: Path | None = None) -> list[Path]:
+    """Remove the oldest entries of the user cache folder until it holds at most ``cap`` bytes;
+    returns the removed files."""
+    files = entries(folder)
+    total = sum(p.stat().st_size for p in files)
+    removed = []
+    for p in files:
+        if total <= cap:
+            break
+        total -= p.stat().st_size
+        p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
