@@ -13,6 +13,7 @@ correlation with the instrument errors, so the filter starts consistent.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,19 +29,102 @@ STATIONARY_SPEED_MPS = 0.5
 STATIONARY_SMOOTHING_S = 10.0
 #: the shortest stationary start that is worth an alignment
 MIN_ALIGNMENT_S = 60.0
+#: mean speed of 3-D white noise of unit sigma per axis, sqrt(8 / pi): the speed a receiver's
+#: velocity noise alone shows at rest
+_NOISE_SPEED = math.sqrt(8.0 / math.pi)
+#: the gyros resolve the Earth's rotation when their mean rate at rest is within this fraction
+#: of it (vertical and horizontal parts alike); a drift as large as the Earth rate cannot
+EARTH_RATE_TOLERANCE = 0.3
 _FD_STEP = 1e-7
 
 
-def stationary_end(gnss: GnssStream) -> float:
-    """Time (s) at which the initial stationary period ends (minus a margin); 0 if none."""
-    speed = np.linalg.norm(gnss.v_n, axis=1)
-    step = float(np.median(np.diff(gnss.t)))
+@dataclass
+class RestTest:
+    """Whether a record starts at rest, and whether the GNSS can tell.
+
+    end_s : s after the first fix at which the stationary start ends (minus a margin), 0 when
+    there is none worth an alignment (or the test cannot decide); decided : False when the
+    fixes are too few, too short or too noisy to tell rest from motion; why : what made it
+    undecidable (one sentence, for a warning), else "".
+    """
+
+    end_s: float
+    decided: bool
+    why: str = ""
+
+
+def rest_at_start(gnss: GnssStream) -> RestTest:
+    """The stationary test on the GNSS ground speed (its 10 s running mean below
+    ``STATIONARY_SPEED_MPS``), with the cases where the fixes cannot decide it."""
+    t = np.asarray(gnss.t, dtype=float)
+    if t.size < 2:
+        return RestTest(0.0, False, f"{t.size} GNSS fix(es) cannot tell rest from motion")
+    span = float(t[-1] - t[0])
+    step = float(np.median(np.diff(t)))
     width = max(int(round(STATIONARY_SMOOTHING_S / step)), 1)
-    mean = np.convolve(speed, np.ones(width) / width, mode="valid")
-    moving = np.nonzero(mean > STATIONARY_SPEED_MPS)[0]
-    end_idx = moving[0] if len(moving) else len(mean) - 1
-    end = float(gnss.t[end_idx]) - STATIONARY_SMOOTHING_S
-    return end - float(gnss.t[0]) if end - float(gnss.t[0]) >= MIN_ALIGNMENT_S else 0.0
+    need = MIN_ALIGNMENT_S + 2.0 * STATIONARY_SMOOTHING_S
+    if t.size <= width or span < need:
+        return RestTest(
+            0.0,
+            False,
+            f"the fixes span {span:.3g} s, shorter than the {need:.0f} s a stationary alignment "
+            f"needs, {MIN_ALIGNMENT_S:.0f} s at rest and {STATIONARY_SMOOTHING_S:.0f} s of "
+            "margin either side",
+        )
+    speed = np.linalg.norm(gnss.v_n, axis=1)
+    mean = np.convolve(speed, np.ones(width) / width, mode="valid")  # (n - width + 1,)
+    moving = np.flatnonzero(mean > STATIONARY_SPEED_MPS)
+    noise = _NOISE_SPEED * float(np.median(np.asarray(gnss.sigma_vel)[:, 0]))
+    if moving.size and moving[0] == 0 and noise > STATIONARY_SPEED_MPS:
+        return RestTest(
+            0.0,
+            False,
+            f"the receiver's velocity noise (1-sigma {noise / _NOISE_SPEED:.2g} m/s per axis) "
+            f"alone shows {noise:.2g} m/s, above the {STATIONARY_SPEED_MPS:g} m/s that tells "
+            "rest from motion",
+        )
+    end_idx = int(moving[0]) if moving.size else len(mean) - 1
+    end = float(t[end_idx]) - STATIONARY_SMOOTHING_S - float(t[0])
+    return RestTest(end if end >= MIN_ALIGNMENT_S else 0.0, True)
+
+
+def stationary_end(gnss: GnssStream) -> float:
+    """Time (s) at which the initial stationary period ends (minus a margin); 0 if none, or
+    if the fixes cannot tell (:func:`rest_at_start`)."""
+    return rest_at_start(gnss).end_s
+
+
+def earth_rate_resolved(dtheta: NDArray, dvel: NDArray, duration: float, lat: float) -> str:
+    """Whether the gyros at rest measure the Earth's rotation well enough to gyrocompass.
+
+    Parameters
+    ----------
+    dtheta, dvel : (K, 3) increments over a stationary window, rad and m/s, body axes
+    duration : s, the window's length
+    lat : rad, geodetic latitude
+
+    Returns
+    -------
+    "" when the mean rate's vertical and horizontal parts are both within
+    ``EARTH_RATE_TOLERANCE`` of the Earth's (``W sin phi``, ``W cos phi``), else one sentence
+    saying what was measured (gyrocompassing on such gyros gives a heading that means nothing).
+    """
+    f = dvel.sum(axis=0) / duration
+    w = dtheta.sum(axis=0) / duration
+    up = f / np.linalg.norm(f)
+    w_up = float(w @ up)
+    w_hor = float(np.linalg.norm(w - w_up * up))
+    ref_up, ref_hor = earth.RATE * math.sin(lat), earth.RATE * math.cos(lat)
+    scale = earth.RATE * EARTH_RATE_TOLERANCE
+    if abs(w_up - ref_up) <= scale and abs(w_hor - ref_hor) <= scale:
+        return ""
+    deg_h = math.degrees(1.0) * 3600.0
+    return (
+        f"the gyros at rest measure {w_hor * deg_h:.3g} deg/h horizontally and "
+        f"{w_up * deg_h:.3g} deg/h vertically where the Earth turns {ref_hor * deg_h:.3g} and "
+        f"{ref_up * deg_h:.3g} deg/h: their drift hides the Earth's rotation, so they cannot "
+        "find north"
+    )
 
 
 def triad(f_b: NDArray, w_b: NDArray) -> NDArray:

@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import settings
 
 from fusion import earth
+
+# Property tests: the same examples on every CI run (CI=true), so that CI fails only on a
+# change; the slow tests carry a larger random run of their own (derandomize=False there).
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI") == "true":
+    settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = ROOT / "il96.csv"

@@ -246,6 +246,10 @@ def synthetic_log(
     gnss_fix_type: int = 3,
     reference: bool = True,
     traj: Trajectory | None = None,
+    imu_instances: int = 1,
+    gnss_sample_zero: bool = False,
+    utc_offset_us: int | None = None,
+    gyro_drift_rps: float = 0.0,
 ) -> SyntheticLog:
     """Write a PX4-style log of ``window`` (s of flight time) of a synthetic flight.
 
@@ -253,6 +257,12 @@ def synthetic_log(
     vehicle_global_position, vehicle_local_position (velocity), vehicle_attitude,
     vehicle_air_data. "v1.14": vehicle_imu (delta angles), sensor_gps (double degrees, metres),
     vehicle_local_position only (position through PX4's projection), vehicle_attitude.
+
+    ``imu_instances`` > 1 ("v1.14"): vehicle_imu instances 0 .. n-1 with gyro device ids
+    1 .. n; only the last is the motion, the others read 1 % high, and ``sensor_selection``
+    names the last. ``gnss_sample_zero``: ``timestamp_sample`` of sensor_gps left 0 (as some
+    PX4 drivers do). ``utc_offset_us``: ``time_utc_usec`` = timestamp + this. ``gyro_drift_rps``:
+    a constant drift on every gyro axis (a MEMS gyro's 0.01 rad/s, say).
     """
     rng = np.random.default_rng(seed)
     traj = traj or flight_trajectory(*flight)
@@ -275,7 +285,7 @@ def synthetic_log(
     g_t, a_t = flight_t(g_us), flight_t(a_us)
     dth, _ = traj.increments(g_t)
     _, dvl = traj.increments(a_t)
-    gyro = (dth / np.diff(g_t)[:, None]).astype(np.float32)
+    gyro = (dth / np.diff(g_t)[:, None] + gyro_drift_rps).astype(np.float32)
     accel = (dvl / np.diff(a_t)[:, None]).astype(np.float32)
     gyro_frd = frames.xyz2frd(gyro.astype(float)).astype(np.float32)
     accel_frd = frames.xyz2frd(accel.astype(float)).astype(np.float32)
@@ -316,32 +326,53 @@ def synthetic_log(
         dth_frd, dvl_frd = dth_frd.astype(np.float32), dvl_frd.astype(np.float32)
         gyro = frames.frd2xyz(dth_frd.astype(float)) / (dt_us[:, None] / US_PER_S)
         accel = frames.frd2xyz(dvl_frd.astype(float)) / (dt_us[:, None] / US_PER_S)
-        topics.append(
-            Topic(
-                "vehicle_imu",
-                [
-                    ("uint64_t", "timestamp"),
-                    ("uint64_t", "timestamp_sample"),
-                    ("uint32_t", "accel_device_id"),
-                    ("uint32_t", "gyro_device_id"),
-                    ("float[3]", "delta_angle"),
-                    ("float[3]", "delta_velocity"),
-                    ("uint16_t", "delta_angle_dt"),
-                    ("uint16_t", "delta_velocity_dt"),
-                    ("uint8_t", "delta_angle_clipping"),
-                    ("uint8_t", "delta_velocity_clipping"),
-                    ("uint8_t[2]", "_padding0"),
-                ],
-                {
-                    "timestamp": g_us[1:] + 150,
-                    "timestamp_sample": g_us[1:],
-                    "delta_angle": dth_frd,
-                    "delta_velocity": dvl_frd,
-                    "delta_angle_dt": dt_us,
-                    "delta_velocity_dt": dt_us,
-                },
+        for instance in range(imu_instances):
+            high = 1.0 if instance == imu_instances - 1 else 1.01
+            topics.append(
+                Topic(
+                    "vehicle_imu",
+                    [
+                        ("uint64_t", "timestamp"),
+                        ("uint64_t", "timestamp_sample"),
+                        ("uint32_t", "accel_device_id"),
+                        ("uint32_t", "gyro_device_id"),
+                        ("float[3]", "delta_angle"),
+                        ("float[3]", "delta_velocity"),
+                        ("uint16_t", "delta_angle_dt"),
+                        ("uint16_t", "delta_velocity_dt"),
+                        ("uint8_t", "delta_angle_clipping"),
+                        ("uint8_t", "delta_velocity_clipping"),
+                        ("uint8_t[2]", "_padding0"),
+                    ],
+                    {
+                        "timestamp": g_us[1:] + 150,
+                        "timestamp_sample": g_us[1:],
+                        "gyro_device_id": np.full(len(dt_us), instance + 1),
+                        "accel_device_id": np.full(len(dt_us), instance + 1),
+                        "delta_angle": dth_frd * np.float32(high),
+                        "delta_velocity": dvl_frd * np.float32(high),
+                        "delta_angle_dt": dt_us,
+                        "delta_velocity_dt": dt_us,
+                    },
+                    multi_id=instance,
+                )
             )
-        )
+        if imu_instances > 1:
+            topics.append(
+                Topic(
+                    "sensor_selection",
+                    [
+                        ("uint64_t", "timestamp"),
+                        ("uint32_t", "accel_device_id"),
+                        ("uint32_t", "gyro_device_id"),
+                    ],
+                    {
+                        "timestamp": g_us[1:2],
+                        "accel_device_id": np.array([imu_instances]),
+                        "gyro_device_id": np.array([imu_instances]),
+                    },
+                )
+            )
 
     # GNSS with noise, heights MSL and ellipsoid
     gps_us = stamps(gnss_hz, 2000, offset_us=3000)
@@ -367,6 +398,8 @@ def synthetic_log(
             "vel_ned_valid": np.ones(len(gps_t)),
             "satellites_used": np.full(len(gps_t), 14),
         }
+        if utc_offset_us is not None:
+            common["time_utc_usec"] = gps_us + utc_offset_us
         tail = [
             ("float", "eph"),
             ("float", "epv"),
@@ -378,6 +411,8 @@ def synthetic_log(
             ("bool", "vel_ned_valid"),
             ("uint8_t", "satellites_used"),
         ]
+        if utc_offset_us is not None:
+            tail.insert(0, ("uint64_t", "time_utc_usec"))
         if layout == "v1.12":
             lat_e7 = np.rint(np.degrees(g_lat) * 1e7).astype(np.int64)
             lon_e7 = np.rint(np.degrees(g_lon) * 1e7).astype(np.int64)
@@ -422,7 +457,7 @@ def synthetic_log(
                     {
                         **common,
                         "timestamp": gps_us + 40_000,  # published after the sample
-                        "timestamp_sample": gps_us,
+                        "timestamp_sample": 0 * gps_us if gnss_sample_zero else gps_us,
                         "latitude_deg": np.degrees(g_lat),
                         "longitude_deg": np.degrees(g_lon),
                         "altitude_msl_m": g_h - GEOID_SEPARATION_M,

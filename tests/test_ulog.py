@@ -22,7 +22,6 @@ from ingest.ulog import (
     PX4_EARTH_RADIUS_M,
     detect_format,
     euler_from_quaternion,
-    geodetic_to_local,
     local_to_geodetic,
     log_to_streams,
     quaternion_from_euler,
@@ -95,14 +94,14 @@ def test_writer_output_parses_with_pyulog(logs):
 
 
 def test_px4_projection_matches_the_writers_own():
-    """The reader's projection against the fixture's transcription of PX4's (a separate one)."""
+    """The reader's inverse projection against the fixture's transcription of PX4's forward
+    projection (a separate one): forward of the inverse is the identity."""
     rng = np.random.default_rng(3)
     ref_lat, ref_lon = math.radians(47.4), math.radians(8.5)
-    lat = ref_lat + rng.uniform(-0.01, 0.01, 50)
-    lon = ref_lon + rng.uniform(-0.01, 0.01, 50)
-    ne = px4_project(lat, lon, ref_lat, ref_lon)
-    north, east = geodetic_to_local(lat, lon, ref_lat, ref_lon)
-    np.testing.assert_allclose(np.c_[north, east], ne, atol=1e-6)
+    north, east = rng.uniform(-1000.0, 1000.0, (2, 50))
+    lat, lon = local_to_geodetic(north, east, ref_lat, ref_lon)
+    np.testing.assert_allclose(px4_project(lat, lon, ref_lat, ref_lon), np.c_[north, east],
+                               atol=1e-6)  # fmt: skip
     # one kilometre north on the sphere
     la, lo = local_to_geodetic(np.array([1000.0]), np.array([0.0]), ref_lat, ref_lon)
     assert la[0] - ref_lat == pytest.approx(1000.0 / PX4_EARTH_RADIUS_M, rel=1e-12)
@@ -239,7 +238,7 @@ def test_airborne_without_reference_attitude_is_refused(tmp_path):
     synthetic_log(tmp_path / "noref.ulg", window=(400.0, 430.0), reference=False)
     raw = read_ulog(tmp_path / "noref.ulg")
     msg = error_of(log_to_streams, raw)
-    assert "no attitude estimate" in msg and "at rest" in msg
+    assert "no attitude, position or velocity estimate" in msg and "at rest" in msg
 
 
 def test_no_reference_at_rest_aligns(tmp_path):
@@ -307,40 +306,74 @@ def test_unknown_layout_field_is_named(tmp_path):
 # angles and projection: properties
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    lat=st.floats(-90.0, 90.0),
-    lon=st.floats(-180.0, 180.0),
-    north=st.floats(-50e3, 50e3),
-    east=st.floats(-50e3, 50e3),
-)
-def test_projection_round_trip_poles_and_antimeridian(lat, lon, north, east):
-    """local -> geodetic -> local at any reference, the poles and the antimeridian included."""
-    ref_lat, ref_lon = math.radians(lat), math.radians(lon)
+def unit_vector(lat, lon) -> np.ndarray:
+    """(..., 3) earth-centred unit vectors of latitude and longitude (rad) on the sphere."""
+    lat, lon = np.asarray(lat, float), np.asarray(lon, float)
+    return np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
+
+
+def offset_on_sphere(lat, lon, ref_lat, ref_lon) -> tuple[np.ndarray, np.ndarray]:
+    """The azimuthal-equidistant (north, east) m of a point from a reference, by spherical
+    trigonometry written here (arc by atan2 of the cross and dot products, direction in the
+    reference's north/east plane; north along the reference meridian, also at a pole)."""
+    p0, p1 = unit_vector(ref_lat, ref_lon), unit_vector(lat, lon)
+    north0 = np.array([-math.sin(ref_lat) * math.cos(ref_lon),
+                       -math.sin(ref_lat) * math.sin(ref_lon), math.cos(ref_lat)])  # fmt: skip
+    east0 = np.array([-math.sin(ref_lon), math.cos(ref_lon), 0.0])
+    arc = np.arctan2(np.linalg.norm(np.cross(p0, p1), axis=-1), p1 @ p0)
+    d_n, d_e = p1 @ north0, p1 @ east0
+    length = np.hypot(d_n, d_e)  # sin(arc): the direction's length in the tangent plane
+    scale = arc / np.where(length > 0, length, 1.0)
+    return scale * d_n * PX4_EARTH_RADIUS_M, scale * d_e * PX4_EARTH_RADIUS_M
+
+
+def check_inverse_projection(ref_lat_deg, ref_lon_deg, north, east) -> None:
+    """local -> geodetic, then back by :func:`offset_on_sphere`: the same offset (0.1 mm on
+    up to 50 km); the result's latitude and longitude in range."""
+    ref_lat, ref_lon = math.radians(ref_lat_deg), math.radians(ref_lon_deg)
     la, lo = local_to_geodetic(np.array([north]), np.array([east]), ref_lat, ref_lon)
     assert -math.pi <= lo[0] <= math.pi and -math.pi / 2 <= la[0] <= math.pi / 2
-    n2, e2 = geodetic_to_local(la, lo, ref_lat, ref_lon)
-    # at a pole the east axis is undefined: compare the offset vector's length and, where
-    # defined, its components (1 mm on 50 km)
-    assert math.hypot(n2[0], e2[0]) == pytest.approx(math.hypot(north, east), abs=1e-3)
-    if abs(lat) < 89.999:
-        assert n2[0] == pytest.approx(north, abs=1e-3) and e2[0] == pytest.approx(east, abs=1e-3)
+    n2, e2 = offset_on_sphere(la, lo, ref_lat, ref_lon)
+    assert math.hypot(n2[0] - north, e2[0] - east) < 1e-4
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    lat=st.floats(-89.9, 89.9),
-    lon=st.sampled_from([-180.0, -179.9999, 179.9999, 180.0, 0.0]),
-    d_lat=st.floats(-0.3, 0.3),
-    d_lon=st.floats(-0.3, 0.3),
-)
-def test_geodetic_round_trip_across_the_antimeridian(lat, lon, d_lat, d_lon):
-    ref_lat, ref_lon = math.radians(lat), math.radians(lon)
-    lat1 = np.array([np.clip(ref_lat + math.radians(d_lat), -math.pi / 2, math.pi / 2)])
-    lon1 = np.array([np.angle(np.exp(1j * (ref_lon + math.radians(d_lon))))])  # wrapped
-    north, east = geodetic_to_local(lat1, lon1, ref_lat, ref_lon)
-    la, lo = local_to_geodetic(north, east, ref_lat, ref_lon)
-    assert horizontal_m(la, lo, lat1, lon1, 0.0)[0] < 1e-3
+POLAR_LATITUDES = st.one_of(st.sampled_from([-90.0, -89.9999, -89.78, 89.78, 89.9999, 90.0]),
+                            st.floats(-90.0, 90.0))  # fmt: skip
+ANTIMERIDIAN = st.one_of(st.sampled_from([-180.0, -179.9999, 179.9999, 180.0, 0.0]),
+                         st.floats(-180.0, 180.0))  # fmt: skip
+OFFSETS = st.floats(-50e3, 50e3)
+
+
+@settings(max_examples=100, deadline=None)
+@given(lat=POLAR_LATITUDES, lon=ANTIMERIDIAN, north=OFFSETS, east=OFFSETS)
+def test_inverse_projection_at_the_poles_and_the_antimeridian(lat, lon, north, east):
+    check_inverse_projection(lat, lon, north, east)
+
+
+@pytest.mark.slow
+@settings(max_examples=5000, deadline=None, derandomize=False)
+@given(lat=POLAR_LATITUDES, lon=ANTIMERIDIAN, north=OFFSETS, east=OFFSETS)
+def test_inverse_projection_large_random_run(lat, lon, north, east):
+    """The same property on a larger random sample (the slow tests; CI's default run is
+    derandomised, tests/conftest.py)."""
+    check_inverse_projection(lat, lon, north, east)
+
+
+@pytest.mark.parametrize("d_lat", [-0.25, 0.25])
+@pytest.mark.parametrize("lat", [-89.78, 89.78, -90.0, 90.0])
+def test_inverse_projection_next_to_the_pole_is_exact(lat, d_lat):
+    """The case that made the old round trip 9.5 cm off (-89.78 deg, d_lat -0.25 deg: the point
+    is the pole itself, where asin lost 1e-8 rad), and the poles as references: closed forms."""
+    ref_lat = math.radians(lat)
+    target = float(np.clip(ref_lat + math.radians(d_lat), -math.pi / 2, math.pi / 2))
+    north = (target - ref_lat) * PX4_EARTH_RADIUS_M
+    la, _ = local_to_geodetic(np.array([north]), np.array([0.0]), ref_lat, math.radians(179.9999))
+    assert abs(la[0] - target) * PX4_EARTH_RADIUS_M < 1e-6
+    # from a pole, "north" runs along the reference meridian: 1 km of it from the north pole
+    # reaches latitude 90 deg - 1 km / R on the opposite meridian (PX4's convention)
+    la, lo = local_to_geodetic(np.array([1000.0]), np.array([0.0]), math.pi / 2, 0.3)
+    assert la[0] == pytest.approx(math.pi / 2 - 1000.0 / PX4_EARTH_RADIUS_M, abs=1e-15)
+    assert lo[0] == pytest.approx(0.3 - math.pi, abs=1e-12)
 
 
 @settings(max_examples=80, deadline=None)
