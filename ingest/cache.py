@@ -4,7 +4,7 @@ depends on has changed.
 An entry is keyed by a SHA-256 over everything the data depend on — the input's bytes, the
 column map's and the IMU profile's *contents*, the seed, the output rate and the source of the
 code that synthesises them (:func:`code_digest`) — and the key is stored in the MCAP's ``run``
-metadata. An entry is served only when every segment file reads back whole (a truncated or
+metadata. An entry is served only when its file reads back whole (a truncated or
 foreign MCAP is rebuilt) and carries the same key; an edited profile, map or input, or a new
 version of ingest, rebuilds it. Entries sit beside the input (``NAME-PROFILE-seedN.mcap``);
 where that folder is not writable (read-only storage), in the user cache folder
@@ -20,7 +20,7 @@ import os
 import re
 from pathlib import Path
 
-from ingest.segments import segment_paths
+from ingest.segments import split_streams
 from ingest.streams import Streams
 
 #: bytes the user cache folder may hold before its oldest entries go (env REPLAY_CACHE_MAX_GB)
@@ -86,23 +86,19 @@ def cache_path(source: Path, imu: str | Path, seed: int, key: str) -> Path:
 
 
 def lookup(path: Path, key: str) -> list[Streams] | None:
-    """The streams of every segment of the entry at ``path`` if all read back whole and carry
-    ``key``; else None (to be rebuilt)."""
+    """The streams of every segment of the entry at ``path`` if it reads back whole and every
+    segment carries ``key``; else None (to be rebuilt)."""
     from ingest.mcap_io import read_mcap
     from replay.errors import InputError
 
-    paths = segment_paths(path)
-    if not paths:
+    if not path.exists():
         return None
-    parts = []
-    for p in paths:
-        try:
-            streams = read_mcap(p)
-        except InputError:  # truncated, damaged or not ours
-            return None
-        if streams.metadata.get("run", {}).get("cache_key") != key:
-            return None
-        parts.append(streams)
+    try:
+        parts = split_streams(read_mcap(path))
+    except InputError:  # truncated, damaged or not ours
+        return None
+    if any(p.metadata.get("run", {}).get("cache_key") != key for p in parts):
+        return None
     return parts
 
 

@@ -237,12 +237,12 @@ def ingest_segments(
 
     A telemetry CSV is read with rows sorted and long gaps split, each segment ingested like a
     file of its own (seed ``seed + i``); a PX4 ULog or an IMU + GNSS CSV (:mod:`ingest.ulog`)
-    gives its streams directly. Outputs: ``out`` (default: beside the input), or
-    ``NAME-seg{i}of{n}.mcap`` for several segments; ``force=False`` refuses to replace any.
-    ``cache_key`` goes into each file's ``run`` metadata (:mod:`ingest.cache`).
+    gives its streams directly. One output, ``out`` (default: beside the input), holds every
+    segment (:func:`ingest.segments.join_streams`); ``force=False`` refuses to replace it.
+    ``cache_key`` goes into each segment's ``run`` metadata (:mod:`ingest.cache`).
     """
     from ingest.mcap_io import write_mcap
-    from ingest.segments import segment_path, split_segments
+    from ingest.segments import join_streams, split_segments
     from ingest.telemetry import read_telemetry
     from ingest.ulog import detect_format, read_imu_log
 
@@ -257,7 +257,7 @@ def ingest_segments(
         segments = split_segments(tel)
         profile = load_profile(imu)
         n = len(segments)
-        _refuse_outputs(source, [segment_path(out, i, n) for i in range(n)], force)
+        _refuse_outputs(source, [out], force)
         for i, seg in enumerate(segments):
             streams, report = build_streams(seg, profile, seed + i, rate_hz, stages=stages)
             streams.metadata["run"] |= {
@@ -276,12 +276,13 @@ def ingest_segments(
         _refuse_outputs(source, [out], force)
         streams, report = read_imu_log(source, kind, rate_hz=rate_hz, stages=stages)
         parts.append((streams, report, None))
+    joined = join_streams([streams for streams, _, _ in parts])
+    times = [tel_t for _, _, tel_t in parts]
+    with stages.stage("MCAP write", 1):
+        write_mcap(out, joined, telemetry_t=None if times[0] is None else np.concatenate(times))
     results = []
-    for i, (streams, report, tel_t) in enumerate(parts):
-        path = segment_path(out, i, len(parts))
-        with stages.stage("MCAP write", 1):
-            write_mcap(path, streams, telemetry_t=tel_t)
-        report.output, report.output_bytes = path, path.stat().st_size
+    for streams, report, _ in parts:
+        report.output, report.output_bytes = out, out.stat().st_size
         report.timings = dict(stages.timings)
         results.append((streams, report))
     return results

@@ -22,9 +22,11 @@ Rules
 * Several legs in one file are several segments when the recording stopped between them (a gap
   of more than 10 s). Legs recorded continuously through a ground stop stay one segment: the
   GNSS-aided filter carries on through the stop.
-* MCAP: ``replay ingest`` and the cache of ``replay run`` write one file per segment:
-  ``NAME.mcap`` when there is one segment, else ``NAME-seg1of3.mcap``, ``NAME-seg2of3.mcap``,
-  ... (:func:`segment_path`). The metadata ``run`` of each records ``segment`` and ``segments``.
+* MCAP: ``replay ingest`` and the cache of ``replay run`` write one file, whatever the number
+  of segments: the segments' streams follow each other in time on the same topics, and the
+  metadata record ``segments`` lists each one's sample counts and its own metadata (seed,
+  drawn errors, fit), :func:`join_streams`; :func:`split_streams` cuts them apart again. The
+  metadata ``run`` of each segment records ``segment`` and ``segments``.
 * The recording of a run over several segments holds all of them, concatenated in time
   (:func:`concat_results`); its properties list the segments and how each one started.
 """
@@ -32,12 +34,12 @@ Rules
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fusion.result import Event, RunResult
+from ingest.streams import Streams
 from ingest.telemetry import Telemetry
 from replay.errors import InputError
 
@@ -48,8 +50,6 @@ if TYPE_CHECKING:
 MIN_SEGMENT_S = 60.0
 #: samples; fewer cannot constrain a quintic spline with a third-difference penalty
 MIN_SEGMENT_SAMPLES = 10
-#: segment files are named NAME-seg{i}of{n}.mcap, i counted from 1
-SEGMENT_TAG = "-seg{i}of{n}"
 
 _SEGMENT_FIELDS = ("t", "lat", "lon", "h", "v_n", "euler", "f_b", "w_b", "line")
 
@@ -134,31 +134,76 @@ def split_segments(tel: Telemetry) -> list[Telemetry]:
     return out
 
 
-def segment_path(path: str | Path, index: int, count: int) -> Path:
-    """Where segment ``index`` (from 0) of ``count`` is written: ``path`` itself for a single
-    segment, else ``NAME-seg{index + 1}of{count}.SUFFIX`` beside it."""
-    path = Path(path)
-    if count == 1:
-        return path
-    return path.with_name(f"{path.stem}{SEGMENT_TAG.format(i=index + 1, n=count)}{path.suffix}")
+def join_streams(parts: list[Streams]) -> Streams:
+    """The streams of several segments as one, for one MCAP: every stream concatenated in time,
+    and in ``metadata["segments"]`` each segment's sample counts and own metadata, from which
+    :func:`split_streams` gives the segments back. One segment is returned as it is."""
+    if len(parts) == 1:
+        return parts[0]
+
+    def cat(name: str):
+        first = getattr(parts[0], name)
+        return type(first)(
+            **{
+                f.name: np.concatenate([getattr(getattr(p, name), f.name) for p in parts])
+                for f in dataclasses.fields(first)
+            }
+        )
+
+    telemetry = {k: np.concatenate([p.telemetry[k] for p in parts]) for k in parts[0].telemetry}
+    listing = [
+        {
+            "counts": {
+                "imu": len(p.imu.t),
+                "truth": len(p.truth.t),
+                "gnss": len(p.gnss.t),
+                "baro": len(p.baro.t),
+                "telemetry": len(next(iter(p.telemetry.values()), ())),
+            },
+            "metadata": p.metadata,
+        }
+        for p in parts
+    ]
+    metadata = dict(parts[0].metadata) | {"segments": {"count": len(parts), "parts": listing}}
+    return Streams(
+        imu=cat("imu"),
+        truth=cat("truth"),
+        gnss=cat("gnss"),
+        baro=cat("baro"),
+        telemetry=telemetry,
+        metadata=metadata,
+    )
 
 
-def segment_paths(path: str | Path) -> list[Path] | None:
-    """The segment files written for ``path`` (as :func:`segment_path` names them), if a
-    complete set exists beside it; the single file itself if it exists; else None."""
-    path = Path(path)
-    if path.exists():
-        return [path]
-    first = sorted(path.parent.glob(f"{path.stem}-seg1of*{path.suffix}"))
-    for candidate in first:
-        count_text = candidate.stem.rsplit("of", 1)[-1]
-        if not count_text.isdigit():
-            continue
-        count = int(count_text)
-        paths = [segment_path(path, i, count) for i in range(count)]
-        if all(p.exists() for p in paths):
-            return paths
-    return None
+def _cut(stream, sl: slice):
+    """A stream dataclass with every array sliced."""
+    return type(stream)(**{f.name: getattr(stream, f.name)[sl] for f in dataclasses.fields(stream)})
+
+
+def split_streams(streams: Streams) -> list[Streams]:
+    """The segments of streams joined by :func:`join_streams` (read back from one MCAP), in
+    time order; streams of a single segment as a list of one."""
+    listing = streams.metadata.get("segments", {}).get("parts")
+    if not listing:
+        return [streams]
+    out = []
+    start = dict.fromkeys(("imu", "truth", "gnss", "baro", "telemetry"), 0)
+    for part in listing:
+        sl = {k: slice(start[k], start[k] + n) for k, n in part["counts"].items()}
+        for k, n in part["counts"].items():
+            start[k] += n
+
+        out.append(
+            Streams(
+                imu=_cut(streams.imu, sl["imu"]),
+                truth=_cut(streams.truth, sl["truth"]),
+                gnss=_cut(streams.gnss, sl["gnss"]),
+                baro=_cut(streams.baro, sl["baro"]),
+                telemetry={k: v[sl["telemetry"]] for k, v in streams.telemetry.items()},
+                metadata=part["metadata"],
+            )
+        )
+    return out
 
 
 # ----------------------------------------------------------------------------------------------

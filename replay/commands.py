@@ -64,11 +64,13 @@ def load_segments(
     ingest`` makes an MCAP of it)."""
     from ingest import cache
     from ingest.mcap_io import read_mcap
+    from ingest.segments import split_streams
     from ingest.ulog import detect_format, read_imu_log
 
     if source.suffix.lower() == ".mcap" and fmt == "auto":
         with stages.stage("MCAP read", 1):
-            return [(read_mcap(source), None)], f"{source} (read)"
+            parts = split_streams(read_mcap(source))
+        return [(s, None) for s in parts], f"{source} (read)"
     if not source.exists():
         raise InputError("the file does not exist.", "Check the path.", path=source)
     kind = detect_format(source, fmt)
@@ -91,11 +93,9 @@ def load_segments(
 
 
 def _where(parts: list[Streams], mcap: Path, how: str) -> str:
-    """The cache line of the closing table: the file(s), their size, reused or written."""
-    from ingest.segments import segment_paths
-
-    paths = segment_paths(mcap) or [mcap]
-    return f"{', '.join(_size(p) for p in paths)}, {how}"
+    """The cache line of the closing table: the file, its size, reused or written."""
+    segments = f", {len(parts)} segments" if len(parts) > 1 else ""
+    return f"{_size(mcap)}{segments}, {how}"
 
 
 def run_one(
@@ -283,6 +283,10 @@ def cmd_run(args) -> int:
     reports = [report for _, report in parts if report is not None]
     for report in reports:
         ingest_summary(report, timings=False)
+    segments_table(
+        [streams for streams, _ in parts],
+        [seg["start"] for seg in result.properties.get("segments", [])] or None,
+    )
     outputs = {"MCAP": cache_line}
     outputs["recording"] = _size(out)
     run_summary(result, stages.timings | {"total (wall)": total}, outputs)
@@ -352,7 +356,27 @@ def cmd_ingest(args) -> int:
     for _, report in parts:
         report.timings["total"] = time.perf_counter() - t0
         ingest_summary(report)
+    segments_table([streams for streams, _ in parts])
     return 0
+
+
+def segments_table(parts: list[Streams], starts: list[str] | None = None) -> None:
+    """One row per segment of a record split at its gaps (nothing for a single segment)."""
+    if len(parts) < 2:
+        return
+    rows = []
+    for i, s in enumerate(parts):
+        run = s.metadata.get("run", {})
+        row = [
+            f"{i + 1} of {len(parts)}",
+            f"{s.truth.t[0]:.0f}-{s.truth.t[-1]:.0f} s",
+            f"{s.duration:.0f} s",
+            str(len(s.gnss.t)),
+            str(run.get("seed", "")),
+        ]
+        rows.append(row + ([starts[i]] if starts else []))
+    columns = ["segment", "time since the first sample", "duration", "fixes", "seed"]
+    console.print(table("segments", columns + (["filter start"] if starts else []), rows))
 
 
 def cmd_cache(args) -> int:

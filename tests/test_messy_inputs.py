@@ -30,7 +30,7 @@ from ingest import frames
 from ingest.imu import load_profile
 from ingest.mcap_io import read_mcap
 from ingest.pipeline import IngestReport, build_streams, fit_motion
-from ingest.segments import split_segments
+from ingest.segments import split_segments, split_streams
 from ingest.telemetry import read_telemetry
 from ingest.trajectory import FitSettings
 from recordings.reader import load_metadata
@@ -273,7 +273,10 @@ def test_long_gap_splits_into_segments(tmp_path, canonical, capsys):
     assert [s["start"] for s in segs] == ["alignment", "airborne"]
     assert segs[0]["last_step_s"] <= 799.0 and segs[1]["first_step_s"] >= 900.0
     names = sorted(p.name for p in tmp_path.glob("*.mcap"))
-    assert names == ["gap-navigation-seed0-seg1of2.mcap", "gap-navigation-seed0-seg2of2.mcap"]
+    assert names == ["gap-navigation-seed0.mcap"]  # one output holds both segments
+    back = split_streams(read_mcap(tmp_path / names[0]))
+    assert [s.metadata["run"]["seed"] for s in back] == [0, 1]
+    assert back[0].truth.t[-1] <= 799.0 and back[1].truth.t[0] >= 900.0
     stamps = [p.stat().st_mtime_ns for p in sorted(tmp_path.glob("*.mcap"))]
     code, err = run_cli(["run", str(path), "-o", str(out), "--force"], capsys)  # reused
     assert code == 0 and stamps == [p.stat().st_mtime_ns for p in sorted(tmp_path.glob("*.mcap"))]
@@ -564,10 +567,27 @@ def test_outputs_are_never_the_input_and_kept_without_force(tmp_path, synthetic_
     )
     assert path.read_bytes() == before
     legs = legs_file(tmp_path)
-    taken = tmp_path / "two_legs-seg2of2.mcap"
+    taken = tmp_path / "two_legs.mcap"
     taken.write_bytes(b"mine")
-    rejected(["ingest", str(legs), "--quiet"], capsys, "two_legs-seg2of2.mcap", "--force")
-    assert taken.read_bytes() == b"mine" and not (tmp_path / "two_legs-seg1of2.mcap").exists()
+    rejected(["ingest", str(legs), "--quiet"], capsys, "two_legs.mcap", "--force")
+    assert taken.read_bytes() == b"mine" and not list(tmp_path.glob("two_legs-seg*"))
+
+
+def test_ingest_of_a_segmented_record_writes_the_named_file(tmp_path, capsys):
+    """Once: -o track.mcap wrote track-seg1of2.mcap and track-seg2of2.mcap, and no track.mcap."""
+    legs = legs_file(tmp_path)
+    out = tmp_path / "track.mcap"
+    code, err = run_cli(["ingest", str(legs), "-o", str(out), "--quiet"], capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.glob("*.mcap")) == ["track.mcap"]
+    parts = split_streams(read_mcap(out))
+    assert len(parts) == 2 and parts[0].truth.t[-1] < parts[1].truth.t[0]
+    assert [p.metadata["run"]["segment"] for p in parts] == [1, 2]
+    assert parts[0].metadata["errors"] != parts[1].metadata["errors"]  # drawn afresh (seed + 1)
+    code, err = run_cli(["run", str(out), "-o", str(tmp_path / "t.rrd"), "--quiet"], capsys)
+    assert code == 0, err
+    props = load_metadata(tmp_path / "t.rrd")["properties"]
+    assert [s["start"] for s in props["segments"]] == ["alignment", "alignment"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -602,14 +622,11 @@ def test_ctrl_c_leaves_no_partial_output(tmp_path):
     assert "interrupted; no partial output was left" in err and "Traceback" not in err
     assert not (tmp_path / "two_legs.rrd").exists()
     no_leftovers(tmp_path)
-    # interrupted while ingesting the second leg, in a fresh folder: the first leg's MCAP is
-    # whole, the second's was never renamed into place
+    # interrupted while writing the MCAP, in a fresh folder: nothing is renamed into place
     fresh = tmp_path / "fresh"
     fresh.mkdir()
     source = legs_file(fresh)
-    code, err = interrupted(fresh, source, "two_legs-navigation-seed0-seg1of2.mcap")
+    code, err = interrupted(fresh, source, ".two_legs-navigation-seed0.mcap.")
     assert code == 130, err
     no_leftovers(fresh)
-    assert [p.name for p in fresh.glob("*.mcap")] == ["two_legs-navigation-seed0-seg1of2.mcap"]
-    read_mcap(fresh / "two_legs-navigation-seed0-seg1of2.mcap")  # complete
-    assert not (fresh / "two_legs.rrd").exists()
+    assert not list(fresh.glob("*.mcap")) and not (fresh / "two_legs.rrd").exists()
