@@ -50,8 +50,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import filter as kf
 from fusion import error_budget as eb
+from fusion import filter as kf
 from fusion import observability as ob
 from fusion import observability_classes as classes
 from fusion.filter import FilterConfig, run_filter
@@ -72,9 +72,6 @@ from replay.progress import Stages, console, table
 MOTION_RATE_HZ = 100.0
 #: the study's default length of each motion, s
 STUDY_DURATION_S = 600.0
-#: a quantity is "reduced below its floor" by the filter when its sigma ratio is this far under
-#: the algebraic floor (the null projection): the filter then believes more than the model allows
-FLOOR_MARGIN = 0.05
 #: the rotation common to both triads counts as exactly unobservable when |M q| stays below
 #: this fraction of s_max (rounding ~1e-14, RK4 discretisation <= 1e-9 on these motions)
 COMMON_ROTATION_RTOL = 1e-8
@@ -174,50 +171,18 @@ def filter_model_linearisation(result: RunResult, profile: Profile) -> ob.Linear
 # --- the study of one motion --------------------------------------------------------------------
 
 
-@dataclass
-class Cell:
-    """One quantity on one motion: the algebraic verdict and the filter's."""
-
-    algebra: ob.Direction
-    filter_symbol: str
-    filter_ratio: float
-    filter_loading: float
-
-    @property
-    def agree(self) -> bool:
-        return self.algebra.symbol == self.filter_symbol
-
-    def reason(self) -> str:
-        """Why the two views differ, from the numbers (empty when they agree)."""
-        a = self.algebra
-        if self.agree:
-            return ""
-        if self.filter_ratio < a.null_projection - FLOOR_MARGIN:
-            return (
-                f"the filter's sigma ratio {self.filter_ratio:.2f} is below the null-space "
-                f"floor {a.null_projection:.2f}: its own model sees a direction the nominal "
-                "system does not"
-            )
-        if self.filter_ratio > a.ratio + FLOOR_MARGIN:
-            return (
-                f"the filter reaches {self.filter_ratio:.2f}, the noise-free algebra "
-                f"{a.ratio:.2f}: process noise (random walks) hides part of the signal"
-            )
-        if a.symbol in "v-" and self.filter_symbol in "v-":
-            return (
-                f"combination: loading on observed directions algebra {a.loading:.3f}, "
-                f"filter {self.filter_loading:.3f} (test {ob.COMBINATION_LOADING})"
-            )
-        return f"at a threshold: ratio algebra {a.ratio:.2f}, filter {self.filter_ratio:.2f}"
+#: one quantity on one motion: both classes (:class:`fusion.observability_classes.Verdict`)
+Cell = classes.Verdict
 
 
 @dataclass
 class MotionStudy:
     """Everything the study finds on one motion.
 
-    names : the quantities; cells : one per quantity; spectrum : of the nominal M over the whole
-    motion; common_rotation : |M q| / s_max for the three directions of a rotation common to
-    both triads, along the nominal model, the filter's own model, and ``replay run``'s;
+    names : the quantities; cells : one per quantity, both classes; spectrum : the algebraic
+    spectrum of the nominal M over the whole motion; common_rotation : |M q| / s_max for the
+    three directions of a rotation common to both triads, along the nominal model, the
+    filter's own model, and ``replay run``'s;
     covariance : the filter's normalised covariance at the end; seconds : wall time
     """
 
@@ -228,7 +193,6 @@ class MotionStudy:
     common_rotation: dict[str, NDArray]
     covariance: ob.CovarianceView
     navigation_frame: list[Cell] = field(default_factory=list)
-    partners: list[tuple[str, float]] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
 
@@ -244,6 +208,7 @@ def common_rotation_residual(lin: ob.Linearised, euler_end: NDArray, m: NDArray 
     return np.linalg.norm(m @ q, axis=0) / s_max
 
 
+@ob.single_threaded_blas()
 def study_motion(
     name: str, duration_s: float, profile: Profile, seed: int = 0, states: int = 33
 ) -> MotionStudy:
@@ -261,21 +226,14 @@ def study_motion(
     used = ob.gnss_used_per_step(result)
     lin = nominal_linearisation(traj, result.t, used, profile, layout)
     m = ob.window_matrix(lin)
-    spec = ob.spectrum(m)
     f_b, w_b = traj.at(result.t).sensed()
     names, rows = ob.quantity_rows(w_b.mean(0), f_b.mean(0), layout)
     prior = np.sqrt(np.diag(p0))
     p_end = result.filt.covariance[-1]
-    cells = []
-    for row in rows:
-        sym, ratio, cond = ob.covariance_class(p_end, prior, row)
-        cells.append(Cell(ob.classify(spec, row * lin.sigma_x), sym, ratio, cond))
+    spec, cells = classes.verdicts(m, lin.sigma_x, p_end, prior, rows, layout)
     euler_end = traj.at(result.t[-1:]).euler[0]
-    nav_cells, partners = [], []
-    for row in ob.navigation_frame_rows(euler_end, w_b.mean(0), f_b.mean(0), layout):
-        sym, ratio, load = ob.covariance_class(p_end, prior, row)
-        nav_cells.append(Cell(ob.classify(spec, row * lin.sigma_x), sym, ratio, load))
-        partners.append(ob.null_partner(spec, row * lin.sigma_x, layout))
+    nav_rows = ob.navigation_frame_rows(euler_end, w_b.mean(0), f_b.mean(0), layout)
+    nav_cells = classes.verdicts(m, lin.sigma_x, p_end, prior, nav_rows, layout)[1]
     common = {
         "nominal": common_rotation_residual(lin, euler_end, m),
         "filter": common_rotation_residual(
@@ -288,7 +246,7 @@ def study_motion(
     view = ob.covariance_view(p_end, prior, layout)
     tim["analysis_s"] = time.perf_counter() - t2
     return MotionStudy(
-        name, names, cells, spec, common, view, nav_cells, partners, time.perf_counter() - t0, tim
+        name, names, cells, spec, common, view, nav_cells, time.perf_counter() - t0, tim
     )
 
 
@@ -308,72 +266,125 @@ def study(
 
 # --- output -------------------------------------------------------------------------------------
 
+#: the two notions, by the key :func:`class_table` takes
+NOTIONS = {
+    "algebraic": "algebraic (prior-scaled M of the nominal motion)",
+    "estimability": "estimability (the filter's sigma reduction)",
+}
 
-def class_table(studies: list[MotionStudy], which: str = "algebra") -> list[list[str]]:
-    """Rows (quantity, one symbol per motion) of the algebraic or the filter's classes."""
+
+def _symbol(cell: Cell, which: str) -> str:
+    return cell.algebraic.symbol if which == "algebraic" else cell.estimability.symbol
+
+
+def class_table(studies: list[MotionStudy], which: str = "algebraic") -> list[list[str]]:
+    """Rows (quantity, one symbol per motion) of the algebraic or the estimability classes."""
+    return [
+        [name] + [_symbol(s.cells[i], which) for s in studies]
+        for i, name in enumerate(studies[0].names)
+    ]
+
+
+def both_table(studies: list[MotionStudy]) -> list[list[str]]:
+    """Rows (quantity, ``algebraic/estimability`` per motion); ``?`` marks an algebraic class
+    that changes with the null floor halved or doubled."""
     rows = []
     for i, name in enumerate(studies[0].names):
-        cells = [s.cells[i] for s in studies]
-        rows.append(
-            [name] + [c.algebra.symbol if which == "algebra" else c.filter_symbol for c in cells]
-        )
+        cells = []
+        for s in studies:
+            c = s.cells[i]
+            mark = "" if c.algebraic.robust else "?"
+            cells.append(f"{c.algebraic.symbol}{mark}/{c.estimability.symbol}")
+        rows.append([name] + cells)
     return rows
 
 
 def write_csv(path: Path, studies: list[MotionStudy]) -> None:
-    """One row per quantity, then the nine motions in the method's order, each ``+ * v -``."""
+    """One row per quantity, then the nine motions in the method's order: the algebraic class
+    (the method's definition), ``+ * v -``."""
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["quantity"] + [s.name for s in studies])
-        w.writerows(class_table(studies))
+        w.writerows(class_table(studies, "algebraic"))
+
+
+DETAIL_COLUMNS = (
+    "quantity",
+    "motion",
+    "algebraic",
+    "algebraic_partners",
+    "algebraic_robust",
+    "null_share",
+    "weak_share",
+    "strong_share",
+    "estimability",
+    "estimability_partners",
+    "ratio_filter",
+    "ratio_noise_free",
+    "loading_filter",
+    "rho_filter",
+    "shared_filter",
+    "mu_i",
+    "why_they_differ",
+)
+
+
+def detail_row(quantity: str, motion_name: str, c: Cell) -> list[str]:
+    """One row of ``obs-details.csv`` (:data:`DETAIL_COLUMNS`)."""
+    a, e = c.algebraic, c.estimability
+    return [
+        quantity,
+        motion_name,
+        a.symbol,
+        classes.format_partners(a.partners),
+        "yes" if a.robust else "no",
+        f"{a.null_share:.4f}",
+        f"{a.weak_share:.4f}",
+        f"{a.strong_share:.4f}",
+        e.symbol,
+        classes.format_partners(e.partners),
+        f"{e.ratio:.4f}",
+        f"{c.noise_free_ratio:.4f}",
+        f"{e.loading:.4g}",
+        f"{e.rho:.3f}",
+        f"{e.shared:.3f}",
+        f"{c.mu:.4g}",
+        c.reason(),
+    ]
 
 
 def write_details_csv(path: Path, studies: list[MotionStudy]) -> None:
-    """Every number behind the classes, one row per quantity and motion."""
+    """Every number behind both classes and the partners of every ``v``, one row per quantity
+    and motion (the geographic-axis errors eps_N .. da_E after the 30 quantities)."""
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(
-            [
-                "quantity",
-                "motion",
-                "algebra",
-                "filter",
-                "null_projection",
-                "ratio_algebra",
-                "ratio_filter",
-                "loading_algebra",
-                "loading_filter",
-                "mu_i",
-            ]
-        )
+        w.writerow(DETAIL_COLUMNS)
         for s in studies:
             for name, c in zip(s.names, s.cells, strict=True):
-                a = c.algebra
-                w.writerow(
-                    [
-                        name,
-                        s.name,
-                        a.symbol,
-                        c.filter_symbol,
-                        f"{a.null_projection:.4f}",
-                        f"{a.ratio:.4f}",
-                        f"{c.filter_ratio:.4f}",
-                        f"{a.loading:.4g}",
-                        f"{c.filter_loading:.4g}",
-                        f"{a.mu:.4g}",
-                    ]
-                )
+                w.writerow(detail_row(name, s.name, c))
+            for name, c in zip(ob.NAVIGATION_FRAME_ERRORS, s.navigation_frame, strict=True):
+                w.writerow(detail_row(name, s.name, c))
 
 
 def legend() -> str:
     return "   ".join(f"{k} {v}" for k, v in ob.CLASS_SYMBOLS.items())
 
 
+def _first_partner(c: Cell) -> str:
+    a = c.algebraic
+    return f" ({a.partners[0].name.split('/')[-1]})" if a.symbol == "v" and a.partners else ""
+
+
 def print_study(studies: list[MotionStudy], total_s: float) -> None:
     """The tables of ``replay observability`` on the console."""
     heads = [f"{MOTIONS[s.name].number} {s.name}" for s in studies]
     console.print(
-        table("observability (algebra, nominal motion)", ["quantity"] + heads, class_table(studies))
+        table(
+            "observability classes, algebraic/estimability (? : the algebraic class changes "
+            f"with the null floor {classes.NULL_FLOOR:g} halved or doubled)",
+            ["quantity"] + heads,
+            both_table(studies),
+        )
     )
     console.print(f"legend: {legend()}")
     nav_rows = []
@@ -381,24 +392,13 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
         cells = []
         for s in studies:
             c = s.navigation_frame[i]
-            partner, overlap = s.partners[i]
-            tie = (
-                f" ({partner.split('/')[-1]})" if c.algebra.symbol == "v" and overlap > 0.1 else ""
-            )
-            cells.append(f"{c.algebra.symbol}/{c.filter_symbol}{tie}")
+            cells.append(f"{c.algebraic.symbol}/{c.estimability.symbol}{_first_partner(c)}")
         nav_rows.append([q] + cells)
     console.print(
         table(
-            "the same errors on geographic axes, algebra/filter (partner in the null space)",
+            "the same errors on geographic axes, algebraic/estimability (first algebraic partner)",
             ["quantity"] + heads,
             nav_rows,
-        )
-    )
-    console.print(
-        table(
-            "the filter's view (sigma reduction, normalised covariance)",
-            ["quantity"] + heads,
-            class_table(studies, "filter"),
         )
     )
     rows = []
@@ -410,7 +410,6 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
             [
                 s.name,
                 f"{sp.rank}/{n}",
-                f"{sp.log10_mu:.1f}",
                 f"{sp.log10_pdet:.1f}",
                 f"{within[-1]:.3g}" if sp.rank else "-",
                 f"{sp.singular[sp.rank]:.3g}" if sp.rank < n else "-",
@@ -421,14 +420,14 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
         )
     console.print(
         table(
-            "measures of the scaled system per motion",
+            "prior-scaled M per motion (rank: singular values above the null floor "
+            f"{classes.NULL_FLOOR:g})",
             [
                 "motion",
                 "rank",
-                "log10 mu",
                 "log10 pdet",
-                "s within",
-                "s next",
+                "s last within",
+                "s first null",
                 "common rotation |Mq|/s_max nominal",
                 "filter's model",
                 "time s",
@@ -441,12 +440,11 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
     for s in studies:
         for name, c in zip(s.names, s.cells, strict=True):
             if not c.agree:
-                dis.append([name, s.name, c.algebra.symbol, c.filter_symbol, c.reason()])
+                dis.append([name, s.name, c.algebraic.symbol, c.estimability.symbol, c.reason()])
     console.print(
         table(
-            f"where algebra and filter disagree ({len(dis)} of "
-            f"{len(studies) * len(studies[0].names)})",
-            ["quantity", "motion", "algebra", "filter", "why"],
+            f"where the two notions differ ({len(dis)} of {len(studies) * len(studies[0].names)})",
+            ["quantity", "motion", "algebraic", "estimability", "why"],
             dis,
         )
     )
@@ -476,7 +474,8 @@ def _print_common_rotation(studies: list[MotionStudy]) -> None:
 
 
 def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
-    """Bar charts of the sigma ratios and singular values per motion, and the tables as text."""
+    """Bar charts of the shares, sigma ratios and singular values per motion, the tables as
+    text."""
     import rerun as rr
 
     from recordings.rrd import new_stream
@@ -488,9 +487,17 @@ def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
             rec.save(tmp)
             names = studies[0].names
             heads = ["quantity"] + [s.name for s in studies]
-            md = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
-            md += ["| " + " | ".join(r) + " |" for r in class_table(studies)]
-            md += ["", f"legend: {legend()}", "", "quantities (bars, in this order):"]
+            md = []
+            for which, title in NOTIONS.items():
+                md += [
+                    f"### {title}",
+                    "",
+                    "| " + " | ".join(heads) + " |",
+                    "|" + "---|" * len(heads),
+                ]
+                md += ["| " + " | ".join(r) + " |" for r in class_table(studies, which)]
+                md += [""]
+            md += [f"legend: {legend()}", "", "quantities (bars, in this order):"]
             md += [f"{i}. {n}" for i, n in enumerate(names)]
             rec.log(
                 "observability/table",
@@ -499,23 +506,16 @@ def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
             )
             for s in studies:
                 base = f"observability/{MOTIONS[s.name].number}_{s.name}"
-                rec.log(
-                    f"{base}/ratio_algebra",
-                    rr.BarChart(np.array([c.algebra.ratio for c in s.cells])),
-                    static=True,
-                )
-                rec.log(
-                    f"{base}/ratio_filter",
-                    rr.BarChart(np.array([c.filter_ratio for c in s.cells])),
-                    static=True,
-                )
-                rec.log(
-                    f"{base}/log10_singular_values",
-                    rr.BarChart(np.log10(np.maximum(s.spectrum.singular, 1e-300))),
-                    static=True,
-                )
+                bars = {
+                    "null_share_algebraic": [c.algebraic.null_share for c in s.cells],
+                    "sigma_ratio_noise_free": [c.noise_free_ratio for c in s.cells],
+                    "sigma_ratio_filter": [c.estimability.ratio for c in s.cells],
+                    "log10_singular_values": np.log10(np.maximum(s.spectrum.singular, 1e-300)),
+                }
+                for key, values in bars.items():
+                    rec.log(f"{base}/{key}", rr.BarChart(np.asarray(values)), static=True)
                 lines = [
-                    f"{n}: algebra {c.algebra.symbol}, filter {c.filter_symbol}"
+                    f"{n}: algebraic {c.algebraic.symbol}, estimability {c.estimability.symbol}"
                     + (f" ({c.reason()})" if not c.agree else "")
                     for n, c in zip(names, s.cells, strict=True)
                 ]
@@ -529,7 +529,8 @@ def cmd_observability(args) -> int:
 
     out = Path(args.output)
     rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
-    for p in (out, rrd):
+    details = out.with_name(f"{out.stem}-details.csv")
+    for p in (out, rrd, details):
         refuse_existing(p, args.force)
     duration = args.duration
     profile = load_profile(args.imu)
@@ -538,11 +539,11 @@ def cmd_observability(args) -> int:
         studies = study(duration, profile, args.seed, args.states, stages)
     total = time.perf_counter() - t0
     write_csv(out, studies)
-    write_details_csv(out.with_name(f"{out.stem}-details.csv"), studies)
+    write_details_csv(details, studies)
     write_rrd(rrd, studies, force=True)
     print_study(studies, total)
     console.print(
-        f"classes: {out}; numbers: {out.with_name(f'{out.stem}-details.csv')}; recording: {rrd}"
+        f"classes: {out}; numbers: {details}; recording: {rrd}"
     )
     return 0
 

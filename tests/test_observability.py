@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from fusion import error_budget as eb
 from fusion import observability as ob
 from fusion.error_model import Linearisation, discretise, system_matrix
 from fusion.filter import _measurement
@@ -24,7 +25,6 @@ from fusion.states import LAYOUT_15, LAYOUT_33, LAYOUT_ALL, Layout
 from fusion.strapdown import NavState
 from ingest.imu import load_profile
 from replay import observability_cmd as oc
-from replay.commands import parse_length
 
 PROFILE = load_profile("navigation")
 DURATION_S = 600.0
@@ -242,34 +242,45 @@ def _cell(study: oc.MotionStudy, name: str) -> oc.Cell:
 def test_stationary_vertical_accelerometer_error_is_observable():
     study = stationary_study()
     c = _cell(study, "sensor/accel/y")
-    assert c.algebra.symbol == "+" and c.filter_symbol == "+"
+    assert c.algebraic.symbol == "+" and c.estimability.symbol == "+"
     # the instrument-level offset alone is tied to the scale factor (da_y = Da_y - g dk_y)
-    assert _cell(study, "accel_bias/y").algebra.null_projection > ob.NULL_TOL
+    bias = _cell(study, "accel_bias/y").algebraic
+    assert bias.symbol == "v" and bias.partners[0].name == "accel_scale/y"
     # without scale factors (15 states) the offset itself is well observable
     small = stationary_study(15)
     c15 = _cell(small, "accel_bias/y")
-    assert c15.algebra.symbol == "+" and c15.filter_symbol == "+"
+    assert c15.algebraic.symbol == "+" and c15.estimability.symbol == "+"
 
 
 def test_stationary_horizontal_offsets_are_bound_up_with_tilt():
+    """At rest g times the tilt and the horizontal accelerometer error enter the velocity as one
+    sum; in prior units the sum is mostly tilt (g sigma_tilt / sigma_offset ~ 17), so the
+    algebra leaves the offsets in the null space (textbook: unobservable) and the filter's
+    reduced direction, shared with the tilt, names the tilt."""
     study = stationary_study()
     for name in ("sensor/accel/x", "sensor/accel/z", "accel_bias/x", "accel_bias/z"):
         c = _cell(study, name)
-        assert c.algebra.symbol == "v" and c.filter_symbol == "v", name
-    nav = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.partners, strict=True))
-    assert nav["da_N"][0] in ("attitude/pitch", "attitude/roll")
-    assert nav["da_E"][0] in ("attitude/pitch", "attitude/roll")
+        assert c.algebraic.symbol == "-" and c.estimability.symbol == "v", name
+        assert c.estimability.partners[0].name in ("attitude/pitch", "attitude/roll"), name
+    nav = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
+    for q in ("da_N", "da_E"):
+        assert nav[q].algebraic.symbol in "v-" and nav[q].estimability.symbol == "v", q
+        tilts = {p.name for p in nav[q].estimability.partners}
+        assert tilts & {"attitude/pitch", "attitude/roll"}, q
 
 
 def test_stationary_east_gyro_drift_is_bound_up_with_heading():
     study = stationary_study()
     cells = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
-    partners = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.partners, strict=True))
-    assert cells["eps_E"].algebra.symbol == "v" and cells["eps_E"].filter_symbol == "v"
-    assert partners["eps_E"][0] == "attitude/heading" and partners["eps_E"][1] > 0.2
-    # and the north drift is observable (gyrocompassing), the vertical accelerometer too
-    assert cells["eps_N"].algebra.symbol == "+"
-    assert cells["da_H"].algebra.symbol == "+" and cells["da_H"].filter_symbol == "+"
+    east = cells["eps_E"]
+    assert east.algebraic.symbol == "v" and east.estimability.symbol == "v"
+    assert east.algebraic.partners[0].name == "attitude/heading"
+    # the north drift is observable (gyrocompassing), the vertical accelerometer too
+    assert cells["eps_N"].algebraic.symbol == "+"
+    assert cells["da_H"].algebraic.symbol == "+" and cells["da_H"].estimability.symbol == "+"
+    # the vertical drift is algebraically observable but weak, and not estimable in 600 s
+    up = cells["eps_H"]
+    assert up.algebraic.symbol == "*" and up.estimability.symbol == "-"
 
 
 def test_common_rotation_is_unobservable_and_reported():
@@ -280,7 +291,7 @@ def test_common_rotation_is_unobservable_and_reported():
     # no misalignment is observable by itself
     for name in study.names:
         if "misalignment" in name:
-            assert _cell(study, name).algebra.null_projection > ob.NULL_TOL, name
+            assert _cell(study, name).algebraic.null_share > ob.NULL_TOL, name
     assert not np.any(ob.common_rotation_basis(np.zeros(3), LAYOUT_15))
 
 
@@ -293,7 +304,7 @@ def test_study_command_writes_the_table(tmp_path, monkeypatch):
         output, rrd, duration, states, imu, seed, force, quiet = (
             str(out),
             None,
-            "200s",
+            200.0,
             33,
             "navigation",
             0,
@@ -307,7 +318,16 @@ def test_study_command_writes_the_table(tmp_path, monkeypatch):
     assert len(rows) == 31 and rows[1][0] == "sensor/gyro/x" and rows[7][0] == "gyro_bias/x"
     assert all(cell in "+*v-" and len(cell) == 1 for row in rows[1:] for cell in row[1:])
     assert out.with_suffix(".rrd").stat().st_size > 0
-    assert (tmp_path / "obs-details.csv").exists()
+    details = list(csv.DictReader(open(tmp_path / "obs-details.csv")))
+    assert len(details) == 2 * (30 + 6)
+    by = {(r["quantity"], r["motion"]): r for r in details}
+    for motion_name in ("stationary", "turn"):
+        assert (
+            by[("sensor/gyro/x", motion_name)]["algebraic"] == rows[1][1 + (motion_name == "turn")]
+        )
+    for r in details:  # every v names its partners, in both notions
+        for notion in ("algebraic", "estimability"):
+            assert (r[notion] == "v") <= bool(r[f"{notion}_partners"]), (r["quantity"], notion)
 
 
 # --- sensitivity and requirements -----------------------------------------------------------------
@@ -335,7 +355,7 @@ def test_gyro_drift_dominates_only_on_an_aligned_stationary_unit():
     an exact start the accelerometer misalignments (20 arcsec ~ 95 ug of g) dominate."""
     aligned, exact = _stationary_response(True), _stationary_response(False)
     assert oc.dominant_kind(aligned) == "gyro_bias"
-    assert ob.kind_totals(aligned.names, aligned.shares)["gyro_bias"] > 80.0
+    assert eb.kind_totals(aligned.names, aligned.shares)["gyro_bias"] > 80.0
     north = aligned.shares[aligned.names.index("gyro_bias/x")]  # heading 0: body x is north
     east = aligned.shares[aligned.names.index("gyro_bias/z")]
     assert north > 80.0 and east < 1.0
@@ -343,24 +363,17 @@ def test_gyro_drift_dominates_only_on_an_aligned_stationary_unit():
 
 
 def test_requirements_allocation_and_forward_check():
-    peaks = {k: 2.0 for k in ob.ERROR_KINDS}
-    sig = ob.allocate(peaks, 1000.0)
-    kappa = ob.containment_factor()
-    for k in ob.ERROR_KINDS:
+    peaks = {k: 2.0 for k in eb.ERROR_KINDS}
+    sig = eb.allocate(peaks, 1000.0)
+    kappa = eb.containment_factor()
+    for k in eb.ERROR_KINDS:
         assert sig[k] * peaks[k] * kappa * np.sqrt(len(peaks)) == pytest.approx(1000.0)
     # on a short stationary run: derive, then the SINS with draws of those errors agrees with
     # the linear model and stays within the bound
     duration, bound = 600.0, 200.0
     traj = oc.motion_trajectory("stationary", duration)
     resp = oc.free_inertial_response(traj, 0.0, duration, PROFILE, "stationary")
-    sig = ob.allocate(ob.kind_peaks(resp.names, resp.per_unit), bound)
+    sig = eb.allocate(eb.kind_peaks(resp.names, resp.per_unit), bound)
     check = oc.verify(traj, duration, sig, runs=3, seed=0, name="stationary")
     np.testing.assert_allclose(check.max_error, check.linear, rtol=0.02)
     assert np.all(check.max_error <= bound)
-
-
-def test_parse_length():
-    assert parse_length("1000m") == 1000.0
-    assert parse_length("2km") == 2000.0
-    with pytest.raises(oc.InputError):
-        parse_length("far")
