@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from collections import defaultdict
 from functools import cached_property
 from pathlib import Path
@@ -32,12 +33,14 @@ from rerun.catalog import Schema
 from rerun.chunk import RrdReader
 
 from recordings import EVENTS, METADATA, TIMELINE
+from replay.errors import InputError
 
 SCALARS = "Scalars:scalars"
 SERIES_NAMES = ("SeriesLines:names", "SeriesPoints:names")
 TENSOR = "Tensor:data"
 TEXT_DOCUMENT = "TextDocument:text"
 TEXT_LOG, TEXT_LEVEL = "TextLog:text", "TextLog:level"
+STATE_CHANGE = "StateChange:state"
 NANOSECONDS = 1e9
 INDEX_NAME = "t"
 
@@ -104,6 +107,58 @@ def _tensor_values(cells: pa.Array) -> NDArray:
     return child.flatten().to_numpy(zero_copy_only=False).reshape((len(tensors), *shape))
 
 
+#: what rerun-sdk's reader says (RuntimeError text) for each kind of bad file, and ours
+UNREADABLE = (
+    ("Not an RRD file", "it is not a Rerun recording (.rrd): {kind}."),
+    ("too small", "the file is empty or too short to be a recording."),
+    ("exceeds file size", "the recording is cut short (truncated: a copy or a run interrupted)."),
+    ("no footer", "the recording is cut short (it has no footer: a copy or a run interrupted)."),
+)
+#: the first bytes of files people pass instead of a recording
+FILE_KINDS = ((b"\x89MCAP", "it is an MCAP file (`replay run` takes it as input and records it)"),)
+
+
+def file_kind(head: bytes) -> str:
+    """What the first bytes of a file suggest it is, in words."""
+    for magic, kind in FILE_KINDS:
+        if head.startswith(magic):
+            return kind
+    try:
+        line = head.decode("utf-8").splitlines()[0]
+    except (UnicodeDecodeError, IndexError):
+        return f"it starts with the bytes {head[:8]!r}"
+    return f"it is text (a CSV?) starting {line[:40]!r}"
+
+
+HEAD_BYTES = 256
+UNREADABLE_FIX = "Give the .rrd that `replay run` wrote, whole (`replay run INPUT` makes one)."
+
+
+def open_store(path: Path):
+    """rerun's lazy store of ``path``, or an :class:`InputError` naming what is wrong."""
+    if not path.is_file():
+        what = "it is a directory." if path.is_dir() else "the file does not exist."
+        raise InputError(what, "Check the path.", path=path)
+    try:
+        with warnings.catch_warnings():
+            # a file without its footer warns first, then fails in store(): one message, ours
+            warnings.simplefilter("ignore")
+            return RrdReader(path)
+    except (RuntimeError, ValueError, OSError) as exc:
+        raise unreadable(path, exc) from None
+
+
+def unreadable(path: Path, exc: Exception) -> InputError:
+    """The :class:`InputError` for a file rerun cannot read, from its message."""
+    text = str(exc)
+    for key, what in UNREADABLE:
+        if key in text:
+            with path.open("rb") as f:
+                kind = file_kind(f.read(HEAD_BYTES))
+            return InputError(what.format(kind=kind), UNREADABLE_FIX, path=path)
+    return InputError(f"it cannot be read as a recording ({text}).", UNREADABLE_FIX, path=path)
+
+
 class Recording:
     """An open ``.rrd``: the manifest is read once, chunks on demand.
 
@@ -111,11 +166,27 @@ class Recording:
     ----------
     path : str or Path
         A recording written by :func:`recordings.rrd.write`.
+
+    Raises
+    ------
+    InputError
+        When ``path`` is missing or is not a whole ``.rrd`` (another format, empty, truncated).
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._lazy = RrdReader(self.path).store()
+        self._reader = open_store(self.path)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self._lazy = self._reader.store()
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise unreadable(self.path, exc) from None
+
+    @cached_property
+    def stores(self) -> list:
+        """The file's stores (``application_id``, ``recording_id``, ``kind``)."""
+        return list(self._reader.recordings())
 
     @cached_property
     def schema(self) -> Schema:
@@ -215,13 +286,23 @@ class Recording:
 
     def events(self) -> pd.DataFrame:
         """The events log: index ``t`` (s), columns ``text`` and ``level``."""
-        batches = self.chunks([EVENTS])[EVENTS].temporal
+        return self._strings(EVENTS, {"text": TEXT_LOG, "level": TEXT_LEVEL})
+
+    def states(self, entity: str) -> pd.Series:
+        """A state lane (``phase/flight``, ``phase/gnss``): index ``t`` (s), the state that
+        begins at each time."""
+        entity = entity.strip("/")
+        return self._strings(entity, {"state": STATE_CHANGE})["state"].rename(entity)
+
+    def _strings(self, entity: str, components: dict[str, str]) -> pd.DataFrame:
+        """Text components of ``entity`` over time, one column per name of ``components``."""
+        batches = self.chunks([entity])[entity].temporal
         if not batches:
-            return pd.DataFrame(columns=["text", "level"], index=pd.Index([], name=INDEX_NAME))
+            return pd.DataFrame(columns=list(components), index=pd.Index([], name=INDEX_NAME))
         table = pa.Table.from_batches(batches)
         columns = {
             name: [cell[0] if cell else None for cell in table.column(component).to_pylist()]
-            for name, component in (("text", TEXT_LOG), ("level", TEXT_LEVEL))
+            for name, component in components.items()
         }
         index = pd.Index(_seconds(table.column(TIMELINE)), name=INDEX_NAME)
         return pd.DataFrame(columns, index=index).sort_index(kind="stable")

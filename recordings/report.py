@@ -1,165 +1,210 @@
 """The run summary rebuilt from a ``.rrd`` alone (no RunResult, no input files).
 
-Three tables: for each GNSS outage the horizontal radial error at its end and its maximum
-within it, each with the filter's 1 sigma there; the RMS of every navigation error over the
-steps with GNSS (outside every outage); for each instrument state its truth, estimate and
-sigma at the last filter step, in display units.
+:func:`read_inputs` reads back the series :func:`fusion.summary.figures` is computed from
+(the navigation errors, the north and east position sigma, the navigation NEES, the outages,
+the alignment and the last instrument values), so ``replay report`` computes its figures with
+the very function ``replay run`` used, on the very same float64 values, and prints them with
+the same :func:`summary_rows`. Nothing here decides which steps count (that is
+:mod:`fusion.summary`); this module only knows where the recording keeps each series.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from fusion.states import BLOCKS
-from recordings import (
-    ERROR,
-    NAV_ERROR,
-    NAV_QUANTITIES,
-    PLUS_3SIGMA,
-    RADIAL,
-    SIGMA_BAND,
-    filter_path,
-    nav_error_path,
-)
+from fusion.summary import CONFIDENCE, Figures, InstrumentFinal, SummaryInputs, figures
+from recordings import APPLICATION_ID, ERROR, FILTER, METADATA, RADIAL, filter_path, nav_error_path
 from recordings.reader import Recording
+from recordings.rrd import NEES
+from replay.errors import InputError
 
-RADIAL_UNIT = "m"
-FLOAT_FORMAT = "{:.6g}".format
+#: the nav_error entities of the N, H, E position errors, and of velocity and attitude
+POSITION_NHE = ("latitude", "height", "longitude")
+VELOCITY_NHE = ("v_north", "v_up", "v_east")
+ATTITUDE_HPR = ("heading", "pitch", "roll")
+#: the filter/sigma columns of the position error in metres north and east
+SIGMA_NORTH, SIGMA_EAST = (f"{filter_path('sigma', 'position')}/{c}" for c in ("lat", "lon"))
+FINAL_KINDS = ("truth", "estimate", "sigma")
 
-
-@dataclass
-class Summary:
-    """The summary tables; see the module docstring.
-
-    outages : one row per outage (start, end s; radial_end, sigma_end, radial_max, sigma_max m;
-        t_max s). rms : index quantity, columns rms and unit. instruments : index
-        ``block/component``, columns unit, truth, estimate, sigma. metadata : the run's document.
-    """
-
-    outages: pd.DataFrame
-    rms: pd.DataFrame
-    instruments: pd.DataFrame
-    metadata: dict = field(default_factory=dict)
+INSTRUMENT_TITLE = "instrument errors at the end"
+INSTRUMENT_COLUMNS = ["state", "unit", "truth", "estimate", "σ"]
+RUN_TITLE = "run"
+RUN_COLUMNS = ["", "value"]
+PROVENANCE_TITLE = "recording"
 
 
-def _error_and_sigma(frame: pd.DataFrame, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    """The error column of a nav_error entity and the 1 sigma behind its band."""
-    return (
-        frame[f"{entity}/{ERROR}"].to_numpy(),
-        frame[f"{entity}/{PLUS_3SIGMA}"].to_numpy() / SIGMA_BAND,
+# ---------------------------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------------------------
+
+
+def open_run(path: str | Path) -> tuple[Recording, dict]:
+    """The recording at ``path`` and its metadata, or an :class:`InputError` saying why it is
+    not the recording of a ``replay run``."""
+    rec = Recording(path)
+    apps = sorted({s.application_id for s in rec.stores})
+    fix = "Give the .rrd that `replay run` wrote (`replay run INPUT -o RUN.rrd` makes one)."
+    if APPLICATION_ID not in apps:
+        raise InputError(
+            f"this is not the recording of a `replay run` (it was written by "
+            f"{', '.join(repr(a) for a in apps) or 'an unknown application'}).",
+            fix,
+            path=path,
+        )
+    try:
+        meta = rec.metadata()
+    except KeyError:
+        raise InputError(f"the recording has no {METADATA} document.", fix, path=path) from None
+    missing = [e for e in (RADIAL, NEES, filter_path("sigma", "position")) if e not in rec.entities]
+    if missing:
+        raise InputError(
+            f"the recording lacks {', '.join(missing)} (written by an older replay, format "
+            f"version {meta.get('format_version', '?')}, or by another command).",
+            "Record the run again with `replay run`.",
+            path=path,
+        )
+    return rec, meta
+
+
+def _column(frame: pd.DataFrame, name: str, path: Path) -> np.ndarray:
+    if name not in frame:
+        raise InputError(f"the recording has no series {name}.", "Record it again.", path=path)
+    return frame[name].to_numpy()
+
+
+def read_inputs(rec: Recording, meta: dict) -> SummaryInputs:
+    """The :class:`~fusion.summary.SummaryInputs` of a recording opened by :func:`open_run`."""
+    errors = rec.load(f"{nav_error_path('*')}/{ERROR}")
+    sigma = rec.load(f"{filter_path('sigma', 'position')}/*")
+    nees = rec.load(NEES)
+    t = errors.index.to_numpy()
+    for frame in (sigma, nees):
+        if not np.array_equal(frame.index.to_numpy(), t):
+            raise InputError(
+                "its series are not on one set of filter steps.",
+                "Record the run again with `replay run`.",
+                path=rec.path,
+            )
+
+    def block(names: tuple[str, ...]) -> np.ndarray:
+        columns = [_column(errors, f"{nav_error_path(q)}/{ERROR}", rec.path) for q in names]
+        return np.stack(columns, axis=1)
+
+    layout = meta["layout"]
+    kinds = layout["kinds"]
+    navigation = [b for b in layout["blocks"] if kinds[b] == "navigation"]
+    return SummaryInputs(
+        t=t,
+        position_error=block(POSITION_NHE),
+        velocity_error=block(VELOCITY_NHE),
+        attitude_error=block(ATTITUDE_HPR),
+        radial_error=_column(errors, f"{RADIAL}/{ERROR}", rec.path),
+        sigma_north=_column(sigma, SIGMA_NORTH, rec.path),
+        sigma_east=_column(sigma, SIGMA_EAST, rec.path),
+        nees=_column(nees, NEES, rec.path),
+        nees_dof=sum(1 for name in layout["names"] if name.split("/")[0] in navigation),
+        outages=[(float(a), float(b)) for a, b in meta["outages"]],
+        alignment=dict(meta.get("properties", {}).get("alignment", {})),
+        instruments=read_instruments(rec, layout),
     )
 
 
-def outage_table(errors: pd.DataFrame, outages: list[list[float]]) -> pd.DataFrame:
-    """Radial error at the end of each outage and its maximum inside, with 1 sigma."""
-    t = errors.index.to_numpy()
-    radial, sigma = _error_and_sigma(errors, RADIAL)
+def read_instruments(rec: Recording, layout: dict) -> list[InstrumentFinal]:
+    """Each instrument state at the last filter step, as recorded (display units)."""
+    last = {
+        kind: rec.load(f"{FILTER}/{kind}/**").dropna(how="all").iloc[-1] for kind in FINAL_KINDS
+    }
     rows = []
-    for start, end in outages:
-        inside = np.flatnonzero((t >= start) & (t <= end))
-        row = {"start": start, "end": end}
-        if inside.size:
-            last, peak = inside[-1], inside[np.argmax(radial[inside])]
-            row |= {
-                "radial_end": radial[last],
-                "sigma_end": sigma[last],
-                "radial_max": radial[peak],
-                "sigma_max": sigma[peak],
-                "t_max": t[peak],
-            }
-        rows.append(row)
-    columns = ["start", "end", "radial_end", "sigma_end", "radial_max", "sigma_max", "t_max"]
-    return pd.DataFrame(rows, columns=columns)
+    for name in layout["names"]:
+        block = name.split("/")[0]
+        if layout["kinds"][block] == "navigation":
+            continue
+        values = [float(last[k][f"{FILTER}/{k}/{name}"]) for k in FINAL_KINDS]
+        rows.append(InstrumentFinal(name, layout["display_units"][block], *values))
+    return rows
 
 
-def with_gnss(t: np.ndarray, outages: list[list[float]]) -> np.ndarray:
-    """True at steps outside every outage."""
-    mask = np.ones(len(t), dtype=bool)
-    for start, end in outages:
-        mask &= ~((t >= start) & (t <= end))
-    return mask
+def read_figures(path: str | Path) -> tuple[Figures, dict]:
+    """The figures of the run recorded at ``path`` and the recording's metadata."""
+    rec, meta = open_run(path)
+    return figures(read_inputs(rec, meta)), meta
 
 
-def rms_table(errors: pd.DataFrame, outages: list[list[float]]) -> pd.DataFrame:
-    """RMS of each navigation error and of the radial error over the steps with GNSS."""
-    mask = with_gnss(errors.index.to_numpy(), outages)
-    entries = [(q.name, nav_error_path(q.name), q.error_unit) for q in NAV_QUANTITIES]
-    entries.append(("radial", RADIAL, RADIAL_UNIT))
-    rows = {}
-    for name, entity, unit in entries:
-        e = errors[f"{entity}/{ERROR}"].to_numpy()[mask]
-        rows[name] = {"rms": float(np.sqrt(np.mean(e**2))), "unit": unit}
-    return pd.DataFrame.from_dict(rows, orient="index")
+# ---------------------------------------------------------------------------------------------
+# Formatting (the run's tables, shared by `replay run` and `replay report`)
+# ---------------------------------------------------------------------------------------------
 
 
-def instrument_table(rec: Recording, blocks: list[str]) -> pd.DataFrame:
-    """Truth, estimate and sigma of each instrument state at the last filter step."""
-    finals = {}
-    for kind in ("truth", "estimate", "sigma"):
-        frame = rec.load(f"{filter_path(kind, '*')}/*")
-        finals[kind] = frame.dropna(how="all").iloc[-1]
-    rows = {}
-    for block in blocks:
-        for component in BLOCKS[block].components:
-            name = f"{block}/{component}"
-            row = {"unit": BLOCKS[block].display_unit}
-            for kind, last in finals.items():
-                row[kind] = float(last[f"{filter_path(kind, block)}/{component}"])
-            rows[name] = row
-    return pd.DataFrame.from_dict(rows, orient="index")
+def _triple(values: tuple[float, float, float], unit: str) -> str:
+    return " ".join(f"{x:.3f}" for x in values) + f" {unit}"
 
 
-def summarise(path: str | Path) -> Summary:
-    """The summary tables of the recording at ``path``.
-
-    Parameters
-    ----------
-    path : str or Path
-        A recording written by :func:`recordings.rrd.write`.
+def summary_rows(fig: Figures) -> tuple[list[list[str]], list[list[str]]]:
+    """The rows of the instrument table and of the run table (figures only), as text.
 
     Returns
     -------
-    Summary
+    instruments : rows ``[state, unit, truth, estimate, sigma]``, columns
+        :data:`INSTRUMENT_COLUMNS`
+    run : rows ``[figure, value]``, columns :data:`RUN_COLUMNS`
     """
-    rec = Recording(path)
-    meta = rec.metadata()
-    errors = rec.load(f"{NAV_ERROR}/*/*")
-    outages = meta["outages"]
-    instrument_blocks = [
-        b for b in meta["layout"]["blocks"] if meta["layout"]["kinds"][b] != "navigation"
-    ]
-    return Summary(
-        outages=outage_table(errors, outages),
-        rms=rms_table(errors, outages),
-        instruments=instrument_table(rec, instrument_blocks),
-        metadata=meta,
+    rows = []
+    for o in fig.outages:
+        rows.append(
+            [
+                f"outage {o.start_s:.0f}-{o.end_s:.0f} s: radial error at end",
+                f"{o.radial_end_m:.1f} m (1σ {o.sigma_end_m:.1f} m)",
+            ]
+        )
+        rows.append(["  max radial error within", f"{o.radial_max_m:.1f} m"])
+    rows.append(["RMS with GNSS: position N H E", _triple(fig.rms_position_m, "m")])
+    rows.append(["RMS with GNSS: velocity N H E", _triple(fig.rms_velocity_mps, "m/s")])
+    rows.append(["RMS with GNSS: heading pitch roll", _triple(fig.rms_attitude_arcmin, "arcmin")])
+    rows.append(
+        [
+            f"navigation NEES: mean, inside {CONFIDENCE * 100:.0f} % band",
+            f"{fig.nees_mean:.2f}, {fig.nees_in_band * 100:.0f} %",
+        ]
     )
-
-
-def format_summary(s: Summary) -> str:
-    """The tables as plain text, with the run's provenance on top."""
-    props = s.metadata.get("properties", {})
-    head = [
-        f"input: {props.get('input', {}).get('file', '?')}",
-        f"sha256: {props.get('input', {}).get('sha256', '?')}",
-        f"seed: {props.get('seed', '?')}   filter: {props.get('filter', {}).get('variant', '?')}",
+    if fig.alignment is not None:
+        rows.append(
+            [
+                "alignment: heading error left",
+                f"{fig.alignment.heading_error_arcmin:.2f} arcmin (method's "
+                f"eps_E/(W cos phi): {fig.alignment.method_arcmin:.2f})",
+            ]
+        )
+    inst = [
+        [r.name, r.unit, f"{r.truth:+.4g}", f"{r.estimate:+.4g}", f"{r.sigma:.3g}"]
+        for r in fig.instruments
     ]
-    parts = [
-        "\n".join(head),
-        "GNSS outages: horizontal radial error (m) and the filter's 1 sigma (m)",
-        s.outages.to_string(index=False, float_format=FLOAT_FORMAT),
-        "RMS errors with GNSS",
-        s.rms.to_string(float_format=FLOAT_FORMAT),
-        "Instrument errors at the last step (display units)",
-        s.instruments.to_string(float_format=FLOAT_FORMAT),
-    ]
-    return "\n\n".join(parts) + "\n"
+    return inst, rows
 
 
-def summary(path: str | Path) -> str:
-    """The run summary of the recording at ``path``, as text."""
-    return format_summary(summarise(path))
+def provenance(meta: dict) -> dict[str, object]:
+    """Where the recorded run came from: input and digest, seed, filter, the tool's version."""
+    props = meta.get("properties", {})
+    source = props.get("input", {}) if isinstance(props.get("input"), dict) else {}
+    filt = props.get("filter", {}) if isinstance(props.get("filter"), dict) else {}
+    return {
+        "input": source.get("file"),
+        "sha256": source.get("sha256"),
+        "seed": props.get("seed"),
+        "filter": filt.get("variant"),
+        "replay": meta.get("tool", {}).get("version"),
+        "format_version": meta.get("format_version"),
+    }
+
+
+def provenance_rows(meta: dict) -> list[list[str]]:
+    """Rows ``[name, value]`` of :func:`provenance`, ``?`` where unknown."""
+    return [[k, "?" if v is None else str(v)] for k, v in provenance(meta).items()]
+
+
+def as_json(fig: Figures, meta: dict) -> dict:
+    """What ``replay report --json`` prints: ``figures`` (:meth:`Figures.as_dict`) and
+    ``provenance``."""
+    return {"figures": fig.as_dict(), "provenance": provenance(meta)}

@@ -37,6 +37,7 @@ from recordings import (
     COVARIANCE,
     ERROR,
     EVENTS,
+    FILTER,
     FORMAT_VERSION,
     MAP,
     METADATA,
@@ -67,6 +68,11 @@ DIM_NAMES = ("state", "state")
 #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
 NIS_CONFIDENCE = summary.CONFIDENCE
 HEADING_PERIOD_DEG = 360.0
+#: the navigation NEES per step and its chi-square bounds, recorded because ``replay report``
+#: needs it exactly: from the float32 covariance it differs by up to 1e-5 per step (il96),
+#: enough to move a step across the band
+NEES = f"{FILTER}/nees/value"
+NEES_BOUNDS = f"{FILTER}/nees/chi2_95"
 NANOSECONDS = 1_000_000_000
 
 FLIGHT_STATE_BEFORE = {"alignment_end": "alignment", "takeoff": "ground", "landing": "airborne"}
@@ -160,6 +166,7 @@ def log_run(rec: rr.RecordingStream, run: RunResult) -> None:
     log_filter_states(rec, run)
     log_covariance(rec, run.t, run.filt.covariance)
     log_innovations(rec, run.t, run.filt)
+    log_nees(rec, run)
     log_observability(rec, run.t, run.filt)
     log_events(rec, run)
     log_phases(rec, run)
@@ -376,8 +383,7 @@ def log_filter_states(rec: rr.RecordingStream, run: RunResult) -> None:
     filt = run.filt
     series = {"estimate": filt.estimate, "truth": filt.truth, "error": filt.error}
     series["sigma"] = filt.sigma
-    m, n = earth.principal_radii(run.estimate.lat)
-    scale = np.stack([(n + run.estimate.h) * np.cos(run.estimate.lat), m + run.estimate.h], -1)
+    scale = summary.metres_per_radian(run.estimate)
     for block in filt.layout.blocks:
         components = BLOCKS[block].components
         for kind, values in series.items():
@@ -507,10 +513,24 @@ def log_innovations(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> 
         send_series(rec, innovation_path(name), t[ok], np.stack([nu, s, -s], 1)[ok], style)
     ok = np.isfinite(filt.nis)
     send_series(rec, NIS, t[ok], filt.nis[ok], lines(["NIS"], [bp.ESTIMATE]))
-    lo, hi = nis_bounds(len(filt.measurement_names))
+    send_bounds(rec, NIS_BOUNDS, t, nis_bounds(len(filt.measurement_names)))
+
+
+def send_bounds(
+    rec: rr.RecordingStream, path: str, t: NDArray, bounds: tuple[float, float]
+) -> None:
+    """Constant ``[lower, upper]`` lines over the run, logged at its first and last step."""
     ends = np.array([t[0], t[-1]])
-    bounds = np.array([[lo, hi], [lo, hi]])
-    send_series(rec, NIS_BOUNDS, ends, bounds, lines(["lower", "upper"], bp.BAND_COLORS[1:], 1.0))
+    values = np.array([bounds, bounds])
+    send_series(rec, path, ends, values, lines(["lower", "upper"], bp.BAND_COLORS[1:], 1.0))
+
+
+def log_nees(rec: rr.RecordingStream, run: RunResult) -> None:
+    """The navigation NEES at every step (float64, as the run summary computes it) and its
+    two-sided chi-square bounds."""
+    nees = summary.navigation_nees(run)
+    send_series(rec, NEES, run.t, nees, lines(["NEES"], [bp.ESTIMATE]))
+    send_bounds(rec, NEES_BOUNDS, run.t, summary.chi2_band(run.filt.layout.navigation.stop))
 
 
 def log_observability(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> None:

@@ -2,20 +2,26 @@
 
 from __future__ import annotations
 
+import json
 import math
+import re
+from argparse import Namespace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
-from fusion import earth
+from fusion import earth, summary
+from fusion.filter import MEASUREMENTS as FILTER_MEASUREMENTS
 from fusion.result import Event, FilterSeries, NavSeries, RunResult, nav_error
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33, Layout
 from fusion.units import FACTORS
 from recordings import report, rrd
 from recordings.reader import Recording, load_tensor
+from replay import cli, commands
 from replay.errors import InputError
 
 STEPS = 300
@@ -23,7 +29,7 @@ SEED = 20240607
 DT = 1.0  # s, one filter step per GNSS fix
 LAT0, LON0 = math.radians(55.97), math.radians(37.41)
 CRUISE_SPEED, CRUISE_HEIGHT = 230.0, 10_000.0  # m/s, m
-MEASUREMENTS = ["pos_n", "pos_h", "pos_e", "vel_n", "vel_h", "vel_e"]
+MEASUREMENTS = FILTER_MEASUREMENTS  # position/north ... velocity/east, as the filter names them
 # Phases as fractions of the run: alignment ends, takeoff, outage start and end, landing.
 ALIGN, TAKEOFF, OUT_START, OUT_END, LANDING = 0.05, 0.1, 0.5, 0.65, 0.9
 GNSS_SIGMA = np.array([3.0, 5.0, 3.0, 0.1, 0.1, 0.1])  # m (N, H, E), m/s
@@ -337,14 +343,14 @@ def test_navigation_values_errors_and_bands(rec33):
 
 def test_innovations_nis_and_bounds(rec33):
     run, rec = rec33
-    frame = rec.load("filter/innovation/pos_e")
+    frame = rec.load("filter/innovation/position/east")
     measured = np.isfinite(run.filt.innovation[:, 2])
     np.testing.assert_allclose(frame.index, run.t[measured], atol=1e-9)
     np.testing.assert_array_equal(
-        frame["filter/innovation/pos_e/error"], run.filt.innovation[measured, 2]
+        frame["filter/innovation/position/east/error"], run.filt.innovation[measured, 2]
     )
     s = 3 * run.filt.innovation_sigma[measured, 2]
-    np.testing.assert_array_equal(frame["filter/innovation/pos_e/+3sigma"], s)
+    np.testing.assert_array_equal(frame["filter/innovation/position/east/+3sigma"], s)
     bounds = rec.load("filter/nis/chi2_95")
     assert bounds.shape == (2, 2)
     np.testing.assert_allclose(bounds.iloc[0], [1.2373, 14.4494], atol=1e-4)  # chi2(6) tables
@@ -427,54 +433,214 @@ def test_blueprint_is_embedded_with_the_tabs(written):
 # ---------------------------------------------------------------------------------------------
 
 
-def _expected_outages(run: RunResult) -> list[dict[str, float]]:
-    m, n = earth.principal_radii(run.truth.lat)
-    lay, sig = run.filt.layout, run.filt.sigma
-    sig_n = sig[:, lay.pos("position", "lat")] * (m + run.truth.h)
-    sig_e = sig[:, lay.pos("position", "lon")] * (n + run.truth.h) * np.cos(run.truth.lat)
-    sig_r = np.hypot(sig_n, sig_e)
-    radial = run.errors()["radial"]
-    rows = []
-    for start, end in run.outages:
-        inside = np.flatnonzero((run.t >= start) & (run.t <= end))
-        peak = inside[np.argmax(radial[inside])]
-        rows.append(
-            {
-                "radial_end": radial[inside[-1]],
-                "sigma_end": sig_r[inside[-1]],
-                "radial_max": radial[peak],
-                "sigma_max": sig_r[peak],
-                "t_max": run.t[peak],
-            }
-        )
-    return rows
+#: the synthetic outage (149.5, 194.35) s on 1 s steps: steps 150 ... 194 are inside, and the
+#: figures "with GNSS" start again 60 s after its end, at 255 s
+OUTAGE_STEPS = np.arange(150, 195)
+FIRST_WITH_GNSS_AGAIN = 255
 
 
-def test_summary_from_the_file_matches_the_run(written):
+def test_report_figures_are_the_runs_bit_for_bit(written):
     run, path = written
-    s = report.summarise(path)
-    for got, want in zip(s.outages.to_dict("records"), _expected_outages(run), strict=True):
-        for key, value in want.items():
-            assert got[key] == pytest.approx(value, rel=1e-12), key
-    gnss = np.ones(len(run.t), dtype=bool)
-    for start, end in run.outages:
-        gnss &= ~((run.t >= start) & (run.t <= end))
-    err = run.errors()
-    assert s.rms.loc["radial", "rms"] == pytest.approx(np.sqrt(np.mean(err["radial"][gnss] ** 2)))
-    arcmin = 1.0 / FACTORS["arcmin"]
-    heading = err["attitude"][gnss, 0] * arcmin
-    assert s.rms.loc["heading", "rms"] == pytest.approx(np.sqrt(np.mean(heading**2)))
+    got, meta = report.read_figures(path)
+    assert got.as_dict() == summary.run_figures(run).as_dict()
+    assert meta["outages"] == [list(o) for o in run.outages]
+
+
+def test_report_figures_follow_the_stated_rules(written):
+    """Against the synthetic run's construction, not against fusion.summary's code."""
+    run, path = written
+    fig, _ = report.read_figures(path)
+    (o,) = fig.outages
+    radial = run.errors()["radial"]
+    assert run.t[OUTAGE_STEPS[0] - 1] < run.outages[0][0] <= run.t[OUTAGE_STEPS[0]]
+    assert run.t[OUTAGE_STEPS[-1]] < run.outages[0][1] <= run.t[OUTAGE_STEPS[-1] + 1]
+    assert o.radial_end_m == radial[OUTAGE_STEPS[-1]]
+    assert o.radial_max_m == radial[OUTAGE_STEPS].max()
+    assert o.t_max_s == run.t[OUTAGE_STEPS[np.argmax(radial[OUTAGE_STEPS])]]
+    sig = _nav_sigma(run.t, run.outages)  # the construction's metres north and east
+    # built on the true position, recorded on the estimated: they differ by ~1e-7
+    assert o.sigma_end_m == pytest.approx(np.hypot(*sig[OUTAGE_STEPS[-1], [0, 2]]), rel=1e-5)
+    with_gnss = (run.t < OUTAGE_STEPS[0]) | (run.t >= FIRST_WITH_GNSS_AGAIN)
+    pos = run.errors()["position"][with_gnss]
+    np.testing.assert_allclose(fig.rms_position_m, np.sqrt((pos**2).mean(0)), rtol=1e-12)
+
+
+def test_nees_is_recorded_at_every_step_in_float64(rec33):
+    run, rec = rec33
+    nees = rec.load(rrd.NEES)[rrd.NEES].to_numpy()
+    nav = run.filt.layout.navigation
+    err = run.filt.truth[:, nav] - run.filt.estimate[:, nav]
+    want = np.einsum("si,sij,sj->s", err, np.linalg.inv(run.filt.covariance[:, nav, nav]), err)
+    np.testing.assert_allclose(nees, want, rtol=1e-9)
+    bounds = rec.load(f"{rrd.NEES_BOUNDS}/*")
+    # the 2.5 % and 97.5 % quantiles of chi-square with 9 dof (published tables: 2.700, 19.023)
+    np.testing.assert_allclose(bounds.iloc[0], [2.700, 19.023], atol=5e-4)
+
+
+def test_run_and_report_print_the_same_tables(written, capsys):
+    run, path = written
+    commands.run_summary(run)
+    ran = capsys.readouterr().err
+    assert cli.main(["report", str(path)]) == 0
+    reported = capsys.readouterr().out
+    assert ran.strip() and reported.endswith(ran)  # after the report's provenance table
+    assert run.properties["input"]["sha256"] in reported
+    assert commands.cmd_report(Namespace(recording=str(path), json=True)) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["figures"] == json.loads(json.dumps(summary.run_figures(run).as_dict()))
+    assert doc["provenance"]["sha256"] == run.properties["input"]["sha256"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Files that are not a run's recording
+# ---------------------------------------------------------------------------------------------
+
+
+def _other_command_recording(path: Path) -> Path:
+    """A recording as ``replay observability`` writes one: its own application id, bar charts
+    and a markdown table, no run metadata."""
+    import rerun as rr
+
+    rec = rrd.new_stream("replay-observability", "observability-study")
+    rec.save(path)
+    rec.log(
+        "observability/table", rr.TextDocument("| a |", media_type="text/markdown"), static=True
+    )
+    rec.log("observability/1_rest/ratio_filter", rr.BarChart(np.ones(30)), static=True)
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def _bad_inputs(tmp_path: Path, good: Path) -> dict[str, tuple[Path, str]]:
+    """name -> (file, a phrase its message must hold)."""
+    csv = tmp_path / "flight.csv"
+    csv.write_text("time_s,lat_deg,lon_deg,alt_m\n0,55,37,100\n")
+    empty = tmp_path / "empty.rrd"
+    empty.write_bytes(b"")
+    data = good.read_bytes()
+    truncated = tmp_path / "truncated.rrd"
+    truncated.write_bytes(data[: len(data) // 2])
+    no_footer = tmp_path / "no_footer.rrd"
+    no_footer.write_bytes(data[:-40])
+    mcap = tmp_path / "flight.mcap"
+    mcap.write_bytes(b"\x89MCAP0\r\n" + bytes(64))
+    return {
+        "csv": (csv, "is text (a CSV?)"),
+        "empty": (empty, "empty"),
+        "truncated": (truncated, "cut short"),
+        "no footer": (no_footer, "cut short"),
+        "mcap": (mcap, "MCAP file"),
+        "other command": (_other_command_recording(tmp_path / "obs.rrd"), "replay-observability"),
+        "missing": (tmp_path / "nothing.rrd", "does not exist"),
+        "directory": (tmp_path, "directory"),
+    }
+
+
+@pytest.mark.parametrize(
+    "name", ["csv", "empty", "truncated", "no footer", "mcap", "other command", "missing",
+             "directory"],
+)  # fmt: skip
+def test_report_and_export_refuse_what_is_not_a_run_recording(name, written, tmp_path, capsys):
+    _, good = written
+    path, phrase = _bad_inputs(tmp_path, good)[name]
+    assert cli.main(["report", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert phrase in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err  # one paragraph
+    out = tmp_path / "out.parquet"
+    with pytest.raises(InputError, match=re.escape(phrase)):
+        commands.cmd_export(Namespace(recording=str(path), output=str(out), force=False))
+    assert not out.exists()
+
+
+def test_a_recording_without_the_nees_is_refused(tmp_path, monkeypatch):
+    """A recording from before the NEES was recorded: re-run, rather than a wrong figure."""
+    monkeypatch.setattr(rrd, "log_nees", lambda rec, run: None)
+    path = rrd.write(synthetic_run(steps=40), tmp_path / "old.rrd")
+    with pytest.raises(InputError, match="filter/nees/value"):
+        report.read_figures(path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Export
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def exported(written, tmp_path_factory) -> tuple[RunResult, pd.DataFrame, Path]:
+    run, path = written
+    out = tmp_path_factory.mktemp("export") / f"{path.stem}.parquet"
+    assert commands.cmd_export(Namespace(recording=str(path), output=str(out), force=False)) == 0
+    return run, pd.read_parquet(out), out
+
+
+def test_export_holds_every_series_in_si_units(exported):
+    run, table, _ = exported
+    steps = table.loc[run.t]  # every filter step is a row (events may add rows)
     lay = run.filt.layout
-    instrument_names = lay.names[lay.instrument]
-    assert list(s.instruments.index) == instrument_names
-    for name in instrument_names:
-        row = s.instruments.loc[name]
-        assert row["truth"] == _display(run.filt.truth, lay, name)[-1]
-        assert row["estimate"] == _display(run.filt.estimate, lay, name)[-1]
-        assert row["sigma"] == _display(run.filt.sigma, lay, name)[-1]
-        assert row["unit"] == BLOCKS[name.split("/")[0]].display_unit
-    text = report.summary(path)
-    assert "gyro_bias/x" in text and run.properties["input"]["sha256"] in text
+    np.testing.assert_allclose(steps["truth/latitude_rad"], run.truth.lat, rtol=1e-15)
+    np.testing.assert_allclose(steps["estimate/heading_rad"], np.mod(run.estimate.euler[:, 0],
+                               2 * np.pi), rtol=1e-14)  # fmt: skip
+    np.testing.assert_allclose(steps["truth/v_up_mps"], run.truth.v_n[:, 1], rtol=0)
+    err = run.errors()
+    np.testing.assert_allclose(steps["nav_error/north_m"], err["position"][:, 0], rtol=1e-15)
+    np.testing.assert_allclose(steps["nav_error/up_m"], err["position"][:, 1], rtol=1e-15)
+    np.testing.assert_allclose(steps["nav_error/roll_rad"], err["attitude"][:, 2], rtol=1e-14)
+    sig = _nav_sigma(run.t, run.outages)
+    np.testing.assert_allclose(steps["nav_sigma/east_m"], sig[:, 2], rtol=1e-5)
+    np.testing.assert_allclose(steps["nav_sigma/v_north_mps"], sig[:, 3], rtol=1e-14)
+    for block in lay.instrument_blocks:
+        unit = {"rad/s": "radps", "m/s^2": "mps2", "1": "ratio", "rad": "rad"}[BLOCKS[block].unit]
+        for comp in BLOCKS[block].components:
+            i = lay.pos(block, comp)
+            for kind, values in (("estimate", run.filt.estimate), ("sigma", run.filt.sigma)):
+                column = f"filter/{kind}/{block}/{comp}_{unit}"
+                np.testing.assert_allclose(steps[column], values[:, i], rtol=1e-14)
+    used = np.isfinite(run.filt.innovation[:, 0])
+    name = run.filt.measurement_names[0]
+    np.testing.assert_allclose(
+        steps[f"innovation/{name}_m"].to_numpy()[used], run.filt.innovation[used, 0], rtol=1e-15
+    )
+    assert steps[f"innovation/{name}_m"].isna().to_numpy()[~used].all()
+    np.testing.assert_allclose(steps["filter/nis"].to_numpy()[used], run.filt.nis[used])
+    assert "filter/nees" in table and "observability/mu_log10" in table
+    for column in table.columns:  # every column of numbers names its unit
+        if table[column].dtype.kind == "f" and not column.startswith("filter/n"):
+            assert re.search(r"_(m|mps|rad|radps|mps2|ratio|log10)$", column), column
+
+
+def test_export_events_and_phases(exported):
+    run, table, _ = exported
+    for event in run.events:  # at its time on the recording's nanosecond timeline
+        t = summary.recorded_time(np.array([event.t]))[0]
+        assert f"{event.kind}: {event.text}" in table.loc[t, "event"]
+    start, end = run.outages[0]
+    inside = table.index[(table.index > start) & (table.index < end)]
+    assert (table.loc[inside, "phase/gnss"] == "outage").all()
+    assert (table.loc[table.index < start, "phase/gnss"] == "available").all()
+    landing = next(e.t for e in run.events if e.kind == "landing")
+    assert (table.loc[table.index > landing, "phase/flight"] == "ground").all()
+
+
+def test_export_csv_is_the_same_table_and_outputs_are_kept(exported, written, tmp_path):
+    _, table, parquet = exported
+    _, path = written
+    csv = tmp_path / "run.csv"
+    commands.cmd_export(Namespace(recording=str(path), output=str(csv), force=False))
+    back = pd.read_csv(csv, index_col="flight_time_s")
+    pd.testing.assert_frame_equal(back, table, check_dtype=False, rtol=1e-15)
+    before = csv.read_bytes()
+    with pytest.raises(InputError, match="--force"):
+        commands.cmd_export(Namespace(recording=str(path), output=str(csv), force=False))
+    assert csv.read_bytes() == before
+    commands.cmd_export(Namespace(recording=str(path), output=str(csv), force=True))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv"]  # no temporary left
+    with pytest.raises(InputError, match="suffix"):
+        commands.cmd_export(Namespace(recording=str(path), output=str(tmp_path / "x.xlsx"),
+                                      force=False))  # fmt: skip
+    with pytest.raises(InputError, match="input"):
+        commands.cmd_export(Namespace(recording=str(path), output=str(path), force=True))
 
 
 def test_interrupted_write_leaves_no_file(tmp_path, monkeypatch):

@@ -33,6 +33,7 @@ import hashlib
 import json
 import math
 import os
+from argparse import Namespace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,7 @@ from fusion import earth, observability
 from fusion.filter import FilterConfig, run_filter
 from fusion.result import RunResult
 from fusion.states import BLOCKS, LAYOUT_33
+from fusion.summary import run_figures
 from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
@@ -63,6 +65,7 @@ CONFIG = FilterConfig(states=33, tuning="theoretical", outages=(OUTAGE,), seed=S
 #: flight_time instants: first step after alignment, taxi, last step before the outage, inside,
 #: its last step, GNSS back, the last step
 TIMES = (949.0, 1000.0, 1200.0, 1359.0, 1420.0, 1479.0, 1490.0, 1500.0)
+FINAL_KINDS = ("truth", "estimate", "sigma")  #: the instrument table's columns
 TIME_MATCH = 1e-6  #: s; a snapshot instant must be a filter step to within this
 
 #: the series of the snapshot, as reader patterns
@@ -312,35 +315,47 @@ def test_every_state_series_and_the_covariance_at_every_step(short_run) -> None:
 
 
 def _row(text: str, *first: str) -> list[str]:
-    """The whitespace-split line of ``text`` that begins with the words ``first``."""
+    """The cells of the table row of ``text`` whose first cell begins with ``first``."""
     for line in text.splitlines():
-        words = line.split()
-        if words[: len(first)] == list(first):
-            return words
-    raise AssertionError(f"no line starting with {' '.join(first)!r} in:\n{text}")
+        cells = [c.strip() for c in line.strip("│┃ ").split("│")]
+        if cells and cells[0].startswith(first):
+            return cells
+    raise AssertionError(f"no row starting with {first!r} in:\n{text}")
 
 
-def test_report_prints_the_outage_and_the_instruments(short_run, capsys) -> None:
+def test_report_prints_what_the_run_printed(short_run, capsys) -> None:
+    """`replay report` on the recording: the run's own tables, every figure to the printed
+    precision (the very text), and with --json the same figures in full."""
     run, path, csv = short_run
+    commands.run_summary(run)
+    ran = capsys.readouterr().err
     assert cli.main(["report", str(path)]) == 0
-    captured = capsys.readouterr()
-    text = captured.out + captured.err
-    rec = Recording(path)
-    start, end = (f"{x:.6g}" for x in OUTAGE)
-    row = _row(text, start, end)
-    radial = rec.load("nav_error/radial/*")
-    inside = radial[(radial.index >= OUTAGE[0]) & (radial.index <= OUTAGE[1])]
-    radial_end = float(inside["nav_error/radial/error"].iloc[-1])
-    sigma_end = float(inside["nav_error/radial/+3sigma"].iloc[-1]) / 3.0
-    assert float(row[2]) == pytest.approx(radial_end, rel=1e-5)
-    assert float(row[3]) == pytest.approx(sigma_end, rel=1e-5)
-    assert 0.0 < radial_end < 3.0 * sigma_end  # the run itself: inside 3 sigma at outage end
+    reported = capsys.readouterr().out
+    assert "radial error at end" in ran and reported.endswith(ran)
+    assert hashlib.sha256(csv.read_bytes()).hexdigest() in reported  # the input's provenance
+    assert commands.cmd_report(Namespace(recording=str(path), json=True)) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["figures"] == json.loads(json.dumps(run_figures(run).as_dict()))
 
+
+def test_report_outage_end_is_the_last_step_without_gnss(short_run, capsys) -> None:
+    """The outage figures are those of 1479 s, the last step before the fix at 1480 s (the
+    report once took the step of the first fix back, and disagreed with the run)."""
+    run, path, _ = short_run
+    rec = Recording(path)
+    radial = rec.load("nav_error/radial/*")["nav_error/radial/error"]
+    last = OUTAGE[1] - 1.0
+    assert cli.main(["report", str(path)]) == 0
+    text = capsys.readouterr().out
+    outage = _row(text, f"outage {OUTAGE[0]:.0f}-{OUTAGE[1]:.0f} s")
+    assert outage[1].startswith(f"{radial.loc[last]:.1f} m (1σ ")
+    # the first fix back already moves it: the old rule (t <= end) would print another figure
+    assert f"{radial.loc[OUTAGE[1]]:.1f}" != f"{radial.loc[last]:.1f}"
     layout = run.filt.layout
-    last = {kind: rec.load(f"filter/{kind}/**").iloc[-1] for kind in ("truth", "estimate", "sigma")}
+    last_values = {kind: rec.load(f"filter/{kind}/**").iloc[-1] for kind in FINAL_KINDS}
     for name in layout.names[layout.instrument]:
-        words = _row(text, name)
-        assert words[1] == BLOCKS[name.split("/")[0]].display_unit, name
-        for kind, word in zip(("truth", "estimate", "sigma"), words[2:5], strict=True):
-            assert float(word) == pytest.approx(last[kind][f"filter/{kind}/{name}"], rel=1e-5)
-    assert hashlib.sha256(csv.read_bytes()).hexdigest() in text  # the input's provenance
+        cells = _row(text, name)
+        assert cells[1] == BLOCKS[name.split("/")[0]].display_unit, name
+        # to the printed precision: 4 significant digits with a sign, sigma 3
+        for kind, cell, spec in zip(FINAL_KINDS, cells[2:5], ("+.4g", "+.4g", ".3g"), strict=True):
+            assert cell == format(last_values[kind][f"filter/{kind}/{name}"], spec), (name, kind)
