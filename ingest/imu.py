@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from fusion.states import BLOCKS, INSTRUMENT_33
 from fusion.units import FACTORS, QuantityError, parse_quantity
+from ingest.envelope import Envelope, from_table
 from replay.errors import InputError
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -118,6 +119,7 @@ class Profile:
     initial_tilt: float
     initial_heading: float
     quoted: dict  # the TOML as written, for provenance
+    envelope: Envelope | None = None  # [envelope]: the motion's limits (None: a transport's)
 
     def sigmas(self) -> dict[str, NDArray]:
         """1-sigma of every instrument-error block, by layout block name (SI)."""
@@ -177,7 +179,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
             f"the file is not valid TOML ({exc}).", "Fix the syntax.", path=path
         ) from None
     for section, keys in doc.items():
-        if section in ("name", "description"):
+        if section in ("name", "description", "envelope"):
             continue
         if section not in SECTIONS or not isinstance(keys, dict):
             raise InputError(
@@ -233,6 +235,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
         initial_tilt=get("initial", "tilt"),
         initial_heading=get("initial", "heading"),
         quoted=doc,
+        envelope=from_table(doc["envelope"], path) if "envelope" in doc else None,
     )
 
 

@@ -85,6 +85,86 @@ def _derivative_operator(knots: NDArray) -> sp.csr_matrix:
     )
 
 
+@dataclass
+class SplineSystem:
+    """The penalised least-squares normal equations of one channel, before the penalty weight.
+
+    ``(normal + lam * penalty) @ coef = rhs``; ``w`` is the sample weight (1/sigma^2) that
+    :func:`penalty_weight` scales the penalty by, ``rows`` the observations that count (kept
+    samples and derivative samples), ``basis``/``dbasis`` the design matrices and ``y``/``ydot``
+    /``weights``/``weights_dot`` the observations with their weights (0 for masked ones).
+    """
+
+    knots: NDArray
+    step: float
+    w: float
+    normal: sp.csr_matrix
+    rhs: NDArray
+    penalty: sp.csr_matrix
+    basis: sp.csr_matrix
+    y: NDArray
+    weights: NDArray | float
+    dbasis: sp.csr_matrix | None = None
+    ydot: NDArray | None = None
+    weights_dot: NDArray | None = None
+    rows: int = 0
+
+
+def spline_system(
+    t: NDArray,
+    y: NDArray,
+    sigma: float,
+    ydot: NDArray | None = None,
+    sigma_dot: NDArray | float | None = None,
+    keep: NDArray | None = None,
+    keep_dot: NDArray | None = None,
+) -> SplineSystem:
+    """The normal equations of :func:`fit_spline` (its parameters; ``keep``/``keep_dot`` (n,)
+    bool leave masked samples out with weight 0 while the knots still span every sample)."""
+    step = float(np.median(np.diff(t)))
+    knots = _knots(float(t[0]), float(t[-1]), step)
+    basis = BSpline.design_matrix(t, knots, DEGREE)
+    w = 1.0 / sigma**2
+    if keep is None:
+        weights: NDArray | float = w
+        normal = w * (basis.T @ basis)
+        rhs = w * (basis.T @ y)
+    else:
+        weights = np.where(keep, w, 0.0)
+        yk = np.where(keep, y, 0.0)
+        normal = basis.T @ sp.diags(weights) @ basis
+        rhs = basis.T @ (weights * yk)
+    rows = len(t) if keep is None else int(np.count_nonzero(keep))
+    dbasis = wd = None
+    if ydot is not None:
+        d_op = _derivative_operator(knots)
+        dbasis = BSpline.design_matrix(t, knots[1:-1], DEGREE - 1) @ d_op
+        wd = 1.0 / np.broadcast_to(np.asarray(sigma_dot, dtype=float), t.shape) ** 2
+        if keep_dot is not None:
+            wd = np.where(keep_dot, wd, 0.0)
+            ydot = np.where(keep_dot, ydot, 0.0)
+        normal = normal + dbasis.T @ sp.diags(wd) @ dbasis
+        rhs = rhs + dbasis.T @ (wd * ydot)
+        rows += len(t) if keep_dot is None else int(np.count_nonzero(keep_dot))
+    nc = len(knots) - DEGREE - 1
+    diff = sp.eye(nc, format="csr")
+    for _ in range(PENALTY_ORDER):
+        diff = diff[1:] - diff[:-1]
+    return SplineSystem(
+        knots, step, w, normal, rhs, (diff.T @ diff).tocsr(), basis, y, weights,
+        dbasis, ydot, wd, rows,
+    )  # fmt: skip
+
+
+def penalty_weight(system: SplineSystem, cutoff_s: float) -> float:
+    """lam that puts the half-power period of the smoother at ``cutoff_s`` (s).
+
+    The transfer function of a P-spline is 1 / (1 + lam/w (2 sin(omega h / 2))^(2q)).
+    """
+    omega_h = 2.0 * np.pi * system.step / cutoff_s
+    return system.w * (2.0 * np.sin(min(omega_h, np.pi) / 2.0)) ** (-2 * PENALTY_ORDER)
+
+
 def fit_spline(
     t: NDArray,
     y: NDArray,
@@ -92,6 +172,8 @@ def fit_spline(
     cutoff_s: float,
     ydot: NDArray | None = None,
     sigma_dot: NDArray | float | None = None,
+    keep: NDArray | None = None,
+    keep_dot: NDArray | None = None,
 ) -> BSpline:
     """Penalised least-squares quintic spline through ``y(t)`` (and ``ydot(t)`` if given).
 
@@ -101,33 +183,17 @@ def fit_spline(
     y : (n,) samples; sigma : their 1-sigma noise
     cutoff_s : s, half-power period of the smoother
     ydot : (n,) optional derivative samples; sigma_dot : their 1-sigma noise (scalar or (n,))
+    keep, keep_dot : (n,) bool, optional: the samples (derivative samples) to fit; the others
+        are masked (weight 0) and the spline bridges them
 
     Returns
     -------
     scipy.interpolate.BSpline of degree 5
     """
-    step = float(np.median(np.diff(t)))
-    knots = _knots(float(t[0]), float(t[-1]), step)
-    basis = BSpline.design_matrix(t, knots, DEGREE)
-    w = 1.0 / sigma**2
-    normal = w * (basis.T @ basis)
-    rhs = w * (basis.T @ y)
-    if ydot is not None:
-        d_op = _derivative_operator(knots)
-        dbasis = BSpline.design_matrix(t, knots[1:-1], DEGREE - 1) @ d_op
-        wd = 1.0 / np.broadcast_to(np.asarray(sigma_dot, dtype=float), t.shape) ** 2
-        normal = normal + dbasis.T @ sp.diags(wd) @ dbasis
-        rhs = rhs + dbasis.T @ (wd * ydot)
-    nc = len(knots) - DEGREE - 1
-    diff = sp.eye(nc, format="csr")
-    for _ in range(PENALTY_ORDER):
-        diff = diff[1:] - diff[:-1]
-    # Transfer function of a P-spline: 1 / (1 + lam/w (2 sin(omega h / 2))^(2q)); put its
-    # half-power point at the cut-off period.
-    omega_h = 2.0 * np.pi * step / cutoff_s
-    lam = w * (2.0 * np.sin(min(omega_h, np.pi) / 2.0)) ** (-2 * PENALTY_ORDER)
-    coef = spsolve((normal + lam * (diff.T @ diff)).tocsc(), rhs)
-    return BSpline(knots, coef, DEGREE, extrapolate=False)
+    sys_ = spline_system(t, y, sigma, ydot, sigma_dot, keep, keep_dot)
+    lam = penalty_weight(sys_, cutoff_s)
+    coef = spsolve((sys_.normal + lam * sys_.penalty).tocsc(), sys_.rhs)
+    return BSpline(sys_.knots, coef, DEGREE, extrapolate=False)
 
 
 @dataclass
@@ -391,6 +457,62 @@ class Trajectory:
         return f_b, w_b
 
 
+@dataclass(frozen=True)
+class ChannelFit:
+    """How one channel is fitted (what :func:`ingest.reconstruction.reconstruct` chose).
+
+    sigma : 1-sigma of the samples (m for lat, lon, h; rad for the Euler angles)
+    sigma_dot : 1-sigma of the velocity samples tied to a position channel, m/s (or None)
+    cutoff_s : s, half-power period of the smoother
+    keep, keep_dot : (n,) bool or None: the samples (velocity samples) fitted; None = all
+    """
+
+    sigma: float
+    cutoff_s: float
+    sigma_dot: float | None = None
+    keep: NDArray | None = None
+    keep_dot: NDArray | None = None
+
+
+def default_channels(settings: FitSettings, with_velocity: bool) -> dict[str, ChannelFit]:
+    """Every channel as ``settings`` says (one noise level per kind, one cut-off)."""
+    s = settings
+    vel = s.sigma_vel_mps if with_velocity else None
+    pos = {c: ChannelFit(s.sigma_pos_m, s.cutoff_s, vel) for c in _CHANNELS[:3]}
+    return pos | {c: ChannelFit(s.sigma_att_rad, s.cutoff_s) for c in _CHANNELS[3:]}
+
+
+def channel_observations(
+    t: NDArray,
+    lat: NDArray,
+    lon: NDArray,
+    h: NDArray,
+    euler: NDArray,
+    v_n: NDArray | None,
+    channels: dict[str, ChannelFit],
+) -> dict[str, tuple]:
+    """The arguments of :func:`fit_spline` for each channel (``_CHANNELS``), in the spline's
+    units: ``(y, sigma, ydot, sigma_dot, keep, keep_dot)`` with lat and lon in radians, the
+    velocity turned into their rates and the sigmas (m) into radians by the local radii."""
+    m, n = earth.principal_radii(lat)
+    r_lat, r_lon = m + h, (n + h) * np.cos(lat)
+    out = {}
+    pos = (("lat", lat, r_lat, 0), ("lon", np.unwrap(lon), r_lon, 2), ("h", h, 1.0, 1))
+    for name, y, radius, axis in pos:
+        c = channels[name]
+        sigma = c.sigma if name == "h" else float(np.median(c.sigma / radius))
+        if v_n is None or c.sigma_dot is None:
+            ydot = sdot = None
+        else:
+            ydot, sdot = v_n[:, axis] / radius, c.sigma_dot / radius
+        out[name] = (y, sigma, ydot, sdot, c.keep, c.keep_dot)
+    angles = (np.unwrap(euler[:, 0]), euler[:, 1], euler[:, 2])
+    for name, y in zip(_CHANNELS[3:], angles, strict=True):
+        c = channels[name]
+        out[name] = (y, c.sigma, None, None, c.keep, None)
+    return out
+
+
 def fit_trajectory(
     t: NDArray,
     lat: NDArray,
@@ -399,6 +521,7 @@ def fit_trajectory(
     euler: NDArray,
     v_n: NDArray | None = None,
     settings: FitSettings = FitSettings(),
+    channels: dict[str, ChannelFit] | None = None,
 ) -> Trajectory:
     """Fit the trajectory splines to telemetry samples.
 
@@ -408,28 +531,15 @@ def fit_trajectory(
     euler : (n, 3) rad (heading may wrap; it is unwrapped here)
     v_n : (n, 3) m/s on (N, H, E), optional: fitted together with the position when given
     settings : sample noise and smoothing
+    channels : per-channel noise, cut-off and masks (:class:`ChannelFit` by name, every one
+        of lat, lon, h, heading, pitch, roll); default: ``settings`` for all
     """
-    lon_u = np.unwrap(lon)
-    m, n = earth.principal_radii(lat)
-    s = settings
-    sig_lat = s.sigma_pos_m / (m + h)
-    sig_lon = s.sigma_pos_m / ((n + h) * np.cos(lat))
-    sig_lat, sig_lon = float(np.median(sig_lat)), float(np.median(sig_lon))
-    if v_n is None:
-        dots = (None, None, None)
-        sdots = (None, None, None)
-    else:
-        dots = (v_n[:, 0] / (m + h), v_n[:, 2] / ((n + h) * np.cos(lat)), v_n[:, 1])
-        sdots = (
-            s.sigma_vel_mps / (m + h),
-            s.sigma_vel_mps / ((n + h) * np.cos(lat)),
-            s.sigma_vel_mps,
-        )
+    if channels is None:
+        channels = default_channels(settings, v_n is not None)
+    obs = channel_observations(t, lat, lon, h, euler, v_n, channels)
     return Trajectory(
-        lat=fit_spline(t, lat, sig_lat, s.cutoff_s, dots[0], sdots[0]),
-        lon=fit_spline(t, lon_u, sig_lon, s.cutoff_s, dots[1], sdots[1]),
-        h=fit_spline(t, h, s.sigma_pos_m, s.cutoff_s, dots[2], sdots[2]),
-        heading=fit_spline(t, np.unwrap(euler[:, 0]), s.sigma_att_rad, s.cutoff_s),
-        pitch=fit_spline(t, euler[:, 1], s.sigma_att_rad, s.cutoff_s),
-        roll=fit_spline(t, euler[:, 2], s.sigma_att_rad, s.cutoff_s),
+        **{
+            name: fit_spline(t, y, sig, channels[name].cutoff_s, yd, sd, keep, keep_d)
+            for name, (y, sig, yd, sd, keep, keep_d) in obs.items()
+        }
     )

@@ -1,0 +1,458 @@
+"""Flight-path reconstruction: a recorded track becomes motion an aircraft can fly.
+
+Between reading the telemetry and synthesising the IMU, every input goes through four steps:
+
+1. **Consistency** (:mod:`ingest.consistency`): stale repeats masked, whole channels that
+   contradict the others dropped with a warning, the positions refused when they are the
+   channel that is wrong.
+2. **Noise** (:mod:`ingest.noise`), per channel from the samples themselves (high-order
+   differences, robust scale); a column map's ``[noise]`` is the prior used where the data
+   cannot tell (too few evenly spaced samples). The fit never trusts a channel more than a
+   recorder's output (the defaults of :class:`FitSettings` are the floor).
+3. **Smoothing** (:mod:`ingest.smoothing`): each channel's P-spline (position fitted with its
+   velocity) gets the cut-off its restricted likelihood prefers, within [``[noise] cutoff`` or
+   3 s, 120 s]. A channel whose noise is below the recorder floor is recorder-clean: its
+   cut-off stays at the lower bound, so such data come through exactly as before the stage.
+   Jumps are the samples (or velocity samples) that lie more than ``JUMP_SIGMAS`` sigmas from
+   the fit of the others; they are masked and the fit repeated, at most ``JUMP_PASSES`` times.
+4. **Attitude** where absent (or dropped): coordinated flight from the smoothed motion (heading
+   from track, pitch from the flight-path angle, which leaves out the angle of attack, roll
+   from the turn rate), then the **envelope** figures and verdict (:mod:`ingest.envelope`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import BSpline
+
+from fusion import earth
+from fusion.units import FACTORS
+from ingest.consistency import (
+    STALE_SIGMAS,
+    Channels,
+    Masked,
+    agreements,
+    judge,
+    local_channels,
+    mask_stale,
+    record,
+)
+from ingest.envelope import TRANSPORT, Envelope, Figures, measure, verdict
+from ingest.noise import clipped_rms, difference_sigma
+from ingest.smoothing import MAX_CUTOFF_S, Smoothness, choose_cutoff
+from ingest.trajectory import (
+    ChannelFit,
+    FitSettings,
+    Trajectory,
+    channel_observations,
+    fit_spline,
+    spline_system,
+)
+from replay.errors import InputError
+
+if TYPE_CHECKING:
+    from ingest.telemetry import Telemetry
+
+#: a sample this many sigmas (the larger of its noise and the residuals' own scale) off the
+#: fit of the others is a jump
+JUMP_SIGMAS = 6.0
+#: fits with jumps masked at most (each pass masks what the previous fit shows)
+JUMP_PASSES = 3
+#: more than this share of the positions masked: nothing consistent remains
+MAX_MASKED_SHARE = 0.5
+#: below this ground speed the track is undefined and the derived heading is held (m/s)
+MIN_TRACK_SPEED_MPS = 2.0
+#: fit channel -> the consistency channel of its samples and of its velocity samples
+_MASKS = {
+    "lat": ("latitude", "horizontal velocity"),
+    "lon": ("longitude", "horizontal velocity"),
+    "h": ("height", "vertical speed"),
+}
+#: dropped recorded channel -> the velocity group it takes with it
+_VELOCITY_GROUP = {
+    "ground speed": "horizontal velocity",
+    "track": "horizontal velocity",
+    "vertical speed": "vertical speed",
+}
+_ATTITUDE = ("heading", "pitch", "roll")
+
+
+@dataclass
+class Reconstruction:
+    """What the stage found and did (reported in the ingest summary and the outputs' metadata).
+
+    noise : estimated 1-sigma per channel (m, m/s, rad; NaN where the data cannot tell)
+    used : the 1-sigma each channel was fitted with
+    smoothness : chosen cut-off per spline channel (lat, lon, h, heading, pitch, roll)
+    masked : masked sample ranges; dropped : dropped channel -> why
+    figures, verdict : the envelope measures and their verdict against ``envelope``
+    seconds : wall time of the stage
+    """
+
+    noise: dict[str, float] = field(default_factory=dict)
+    used: dict[str, float] = field(default_factory=dict)
+    smoothness: dict[str, Smoothness] = field(default_factory=dict)
+    masked: list[Masked] = field(default_factory=list)
+    dropped: dict[str, str] = field(default_factory=dict)
+    derived_attitude: tuple[str, ...] = ()
+    figures: Figures | None = None
+    verdict: str = ""
+    envelope: Envelope = TRANSPORT
+    samples: int = 0
+    seconds: float = 0.0
+
+    def warnings(self) -> list[str]:
+        """One sentence per dropped channel and one per masked channel and kind, with every
+        masked time range (s since the first sample; the lines are in :meth:`metadata`)."""
+        out = [f"{why}: it is dropped and the motion comes from the others." for why in
+               self.dropped.values()]  # fmt: skip
+        groups: dict[tuple[str, str], list[Masked]] = {}
+        for m in self.masked:
+            groups.setdefault((m.channel, m.kind), []).append(m)
+        for (channel, kind), items in groups.items():
+            n = sum(m.samples for m in items)
+            spans = ", ".join(m.span() for m in sorted(items, key=lambda m: m.t0_s))
+            out.append(
+                f"{channel}: masked {n} {kind} samples ({100 * n / max(self.samples, 1):.1f} %) "
+                f"that contradict the other channels, at {spans} s."
+            )
+        return out
+
+    def summary_rows(self) -> list[list[str]]:
+        """Rows of the ingest summary: verdict, figures, noise, cut-offs, masks, drops."""
+        rows = [["reconstruction", self.verdict]]
+        f = self.figures
+        if f is not None:
+            rows += [
+                ["1 s mean specific force fwd / right / up",
+                 " / ".join(f"{a:+.2f}..{b:+.2f}" for a, b in (f.forward_g, f.right_g, f.up_g))
+                 + " g"],
+                ["largest roll rate, load factor",
+                 f"{f.roll_rate_dps:.1f} deg/s, {f.load_factor_g:.2f} g"],
+                ["off the recorded positions, median / p95",
+                 f"{f.track_median_m:.1f} / {f.track_p95_m:.1f} m"],
+            ]  # fmt: skip
+        groups = (
+            ("position", ("latitude", "longitude", "height"), "m", 1.0),
+            ("velocity", ("v_north", "v_east", "v_up"), "m/s", 1.0),
+            ("attitude", _ATTITUDE, "deg", 1.0 / FACTORS["deg"]),
+        )
+        for label, names, unit, scale in groups:
+            if names[0] in self.noise:
+                est = ", ".join(f"{self.noise[k] * scale:.3g}" for k in names)
+                used = ", ".join(f"{self.used[k] * scale:.3g}" for k in names)
+                rows.append([f"noise estimated (used) {label}, {unit}", f"{est} ({used})"])
+        cut = ", ".join(f"{k} {s.cutoff_s:.1f}" for k, s in self.smoothness.items())
+        rows.append(["smoother cut-off, s", cut])
+        n = sum(m.samples for m in self.masked)
+        rows.append(["masked samples", f"{n} ({100 * n / max(self.samples, 1):.1f} %) in "
+                     f"{len(self.masked)} ranges"])  # fmt: skip
+        rows.append(["dropped channels", ", ".join(self.dropped) or "none"])
+        return rows
+
+    def metadata(self) -> dict[str, object]:
+        """JSON-ready figures for the MCAP metadata and the recording's properties."""
+        return {
+            "verdict": self.verdict,
+            "envelope": {
+                k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(self.envelope).items()
+            },  # fmt: skip
+            "figures": self.figures.as_dict() if self.figures else {},
+            "noise_estimate": {k: _finite(v) for k, v in self.noise.items()},
+            "noise_used": dict(self.used),
+            "cutoff_s": {k: s.cutoff_s for k, s in self.smoothness.items()},
+            "masked": [vars(m) | {} for m in self.masked],
+            "masked_samples": sum(m.samples for m in self.masked),
+            "dropped": dict(self.dropped),
+            "derived_attitude": list(self.derived_attitude),
+            "seconds": self.seconds,
+        }
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def derive_attitude(t: NDArray, traj: Trajectory) -> NDArray:
+    """Heading from track, pitch from flight-path angle, roll from a coordinated turn (rad).
+
+    Returns
+    -------
+    (n, 3) rad: heading in [0, 2 pi), pitch, roll
+    """
+    mo = traj.at(t)
+    gs = np.hypot(mo.v_n[:, 0], mo.v_n[:, 2])
+    track = np.arctan2(mo.v_n[:, 2], mo.v_n[:, 0])
+    moving = gs > MIN_TRACK_SPEED_MPS
+    if not moving.any():
+        track = np.zeros_like(track)
+    else:
+        idx = np.where(moving, np.arange(len(t)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        idx[: np.argmax(moving)] = np.argmax(moving)  # before the first motion: first track
+        track = track[idx]
+    track = np.unwrap(track)
+    turn_rate = np.gradient(track, t)
+    g = earth.normal_gravity(mo.lat, mo.h)
+    pitch = np.arctan2(mo.v_n[:, 1], np.maximum(gs, MIN_TRACK_SPEED_MPS))
+    roll = np.where(moving, np.arctan(gs * turn_rate / g), 0.0)
+    return np.stack([np.mod(track, 2 * np.pi), pitch, roll], axis=-1)
+
+
+def estimate_noise(tel: Telemetry, ch: Channels) -> dict[str, float]:
+    """1-sigma of every channel the record has, from its kept samples (:mod:`ingest.noise`)."""
+    out = {
+        name: difference_sigma(tel.t, y, ch.keep[name])
+        for name, y in (("latitude", ch.north), ("longitude", ch.east), ("height", ch.up))
+    }
+    if tel.v_n is not None:
+        for axis, name in ((0, "v_north"), (2, "v_east")):
+            out[name] = difference_sigma(tel.t, tel.v_n[:, axis], ch.keep["horizontal velocity"])
+        out["v_up"] = difference_sigma(tel.t, tel.v_n[:, 1], ch.keep["vertical speed"])
+    if tel.euler is not None:
+        angles = (np.unwrap(tel.euler[:, 0]), tel.euler[:, 1], tel.euler[:, 2])
+        for name, y in zip(_ATTITUDE, angles, strict=True):
+            out[name] = difference_sigma(tel.t, y)
+    return out
+
+
+def _priors(tel: Telemetry, settings: FitSettings) -> dict[str, float]:
+    """The column map's [noise] where it says, else ``settings``, per channel."""
+    pos = tel.noise.get("position", settings.sigma_pos_m)
+    vel = tel.noise.get("velocity", settings.sigma_vel_mps)
+    att = tel.noise.get("attitude", settings.sigma_att_rad)
+    return (
+        dict.fromkeys(("latitude", "longitude", "height"), pos)
+        | dict.fromkeys(("v_north", "v_east", "v_up"), vel)
+        | dict.fromkeys(_ATTITUDE, att)
+    )
+
+
+def _floor(name: str) -> float:
+    """The recorder-class noise the fit never goes below (the defaults of FitSettings)."""
+    s = FitSettings()
+    if name in _ATTITUDE:
+        return s.sigma_att_rad
+    return s.sigma_vel_mps if name.startswith("v_") else s.sigma_pos_m
+
+
+class _Fitter:
+    """The position channels' fits under the current masks and noise levels."""
+
+    def __init__(self, tel: Telemetry, ch: Channels, used: dict[str, float], v_n, lower_s):
+        self.tel, self.ch, self.used, self.v_n, self.lower_s = tel, ch, used, v_n, lower_s
+        self.masks_changed = 0  # counts the passes that masked something
+        self._cache: tuple[tuple, dict[str, BSpline]] | None = None
+
+    def channels(self, cutoffs: dict[str, float]) -> dict[str, ChannelFit]:
+        vel = {"lat": "v_north", "lon": "v_east", "h": "v_up"}
+        out = {}
+        for name, (pos_mask, vel_mask) in _MASKS.items():
+            keep = self.ch.keep[_MASKS[name][0]]
+            with_v = self.v_n is not None and vel_mask not in self.dropped_groups()
+            out[name] = ChannelFit(
+                sigma=self.used[pos_mask],
+                cutoff_s=cutoffs.get(name, self.lower_s),
+                sigma_dot=self.used[vel[name]] if with_v else None,
+                keep=None if keep.all() else keep,
+                keep_dot=(None if self.ch.keep[vel_mask].all() else self.ch.keep[vel_mask])
+                if with_v
+                else None,
+            )
+        return out
+
+    def dropped_groups(self) -> set[str]:
+        return {_VELOCITY_GROUP[c] for c in self.ch.dropped if c in _VELOCITY_GROUP}
+
+    def observations(self, cutoffs: dict[str, float]) -> dict[str, tuple]:
+        tel = self.tel
+        zeros = np.zeros((len(tel.t), 3))
+        fits = self.channels(cutoffs) | {
+            a: ChannelFit(1.0, self.lower_s) for a in ("heading", "pitch", "roll")
+        }
+        obs = channel_observations(tel.t, tel.lat, tel.lon, tel.h, zeros, self.v_n, fits)
+        return {k: obs[k] for k in _MASKS}, fits
+
+    def smoothness(self, noise: dict[str, float]) -> dict[str, Smoothness]:
+        """REML cut-off per position channel; recorder-clean channels keep the lower bound."""
+        obs, _ = self.observations({})
+        vel = {"lat": "v_north", "lon": "v_east", "h": "v_up"}
+        out = {}
+        for name, (y, sig, yd, sd, keep, keep_d) in obs.items():
+            clean = not noise[_MASKS[name][0]] > _floor(_MASKS[name][0])
+            if yd is not None:
+                clean &= not noise.get(vel[name], 0.0) > _floor(vel[name])
+            if clean:
+                out[name] = Smoothness(self.lower_s, math.nan, "recorder-clean")
+                continue
+            system = spline_system(self.tel.t, y, sig, yd, sd, keep, keep_d)
+            out[name] = choose_cutoff(system, self.lower_s, max(MAX_CUTOFF_S, self.lower_s))
+        return out
+
+    def splines(self, cutoffs: dict[str, float]) -> dict[str, BSpline]:
+        """The position channels' splines under the current masks (fitted once per state)."""
+        key = (self.masks_changed, tuple(sorted(cutoffs.items())))
+        if self._cache is None or self._cache[0] != key:
+            obs, fits = self.observations(cutoffs)
+            fitted = {
+                name: fit_spline(self.tel.t, y, sig, fits[name].cutoff_s, yd, sd, keep, keep_d)
+                for name, (y, sig, yd, sd, keep, keep_d) in obs.items()
+            }
+            self._cache = (key, fitted)
+        return self._cache[1]
+
+    def jumps(self, cutoffs: dict[str, float]) -> bool:
+        """Mask the samples too far from the fit; True if any were masked."""
+        obs, _ = self.observations(cutoffs)
+        splines = self.splines(cutoffs)
+        tel, found = self.tel, False
+        m, n = earth.principal_radii(tel.lat)
+        radius = {"lat": m + tel.h, "lon": (n + tel.h) * np.cos(tel.lat), "h": 1.0}
+        vel = {"lat": "v_north", "lon": "v_east", "h": "v_up"}
+        for name, (y, _sig, yd, _sd, _keep, _keep_d) in obs.items():
+            pos_mask, vel_mask = _MASKS[name]
+            r = (splines[name](tel.t) - y) * radius[name]
+            found |= self._mask_far(pos_mask, r, self.used[pos_mask])
+            if yd is not None:
+                rd = (splines[name].derivative()(tel.t) - yd) * radius[name]
+                found |= self._mask_far(vel_mask, rd, self.used[vel[name]])
+        self.masks_changed += found
+        return found
+
+    def _mask_far(self, channel: str, r: NDArray, sigma: float) -> bool:
+        """Mask the kept samples of ``channel`` whose residual ``r`` is beyond JUMP_SIGMAS
+        sigmas; a position that barely moved from the sample before is a stale repeat (held
+        to within its noise, not bit for bit), any other a jump."""
+        keep = self.ch.keep[channel]
+        scale = max(sigma, clipped_rms(r[keep])) if keep.any() else sigma
+        far = keep & (np.abs(r) > JUMP_SIGMAS * scale)
+        if not far.any():
+            return False
+        coord = {"latitude": self.ch.north, "longitude": self.ch.east, "height": self.ch.up}
+        if channel in coord:
+            step = np.abs(np.diff(coord[channel], prepend=np.nan))
+            held = far & (step <= STALE_SIGMAS * sigma * math.sqrt(2.0))
+            record(self.ch, channel, "stale repeat", held)
+            far &= ~held
+        record(self.ch, channel, "jump", far)
+        return True
+
+
+def reconstruct(
+    tel: Telemetry,
+    settings: FitSettings = FitSettings(),
+    envelope: Envelope = TRANSPORT,
+) -> tuple[Trajectory, Reconstruction, NDArray]:
+    """The consistent motion of ``tel`` and what was found on the way (module docstring).
+
+    Parameters
+    ----------
+    tel : the telemetry as read
+    settings : the noise priors and the shortest cut-off, where the column map says nothing
+    envelope : the limits the verdict judges the motion by
+
+    Returns
+    -------
+    trajectory, report, euler (n, 3) rad: the attitude the trajectory was fitted to (recorded,
+    or derived where absent or dropped)
+
+    Raises
+    ------
+    InputError
+        When the positions are the channel that contradicts the others, or more than
+        ``MAX_MASKED_SHARE`` of them are masked: nothing consistent remains.
+    """
+    start = time.perf_counter()
+    rec = Reconstruction(envelope=envelope, samples=len(tel.t))
+    ch = local_channels(tel.t, tel.line, tel.lat, tel.lon, tel.h, tel.v_n, tel.euler)
+    priors = _priors(tel, settings)
+    noise = estimate_noise(tel, ch)
+    first = {k: (v if math.isfinite(v) else priors[k]) for k, v in noise.items()}
+    mask_stale(ch, first)
+    ch.dropped, wrong = judge(ch, agreements(ch, first))
+    if wrong:
+        raise InputError(
+            f"{wrong}: nothing consistent remains to reconstruct the motion from.",
+            "Check the latitude and longitude columns (their names, units and order) against "
+            "the velocity and attitude columns.",
+            path=tel.source,
+        )
+    noise = estimate_noise(tel, ch)  # on the kept samples
+    rec.noise = noise
+    rec.used = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
+    groups = {_VELOCITY_GROUP[c] for c in ch.dropped if c in _VELOCITY_GROUP}
+    v_n = None if tel.v_n is None or len(groups) == 2 else tel.v_n
+    lower = float(tel.noise.get("cutoff", settings.cutoff_s))
+    fitter = _Fitter(tel, ch, rec.used, v_n, lower)
+    smooth = fitter.smoothness(noise)
+    for _ in range(JUMP_PASSES):
+        if not fitter.jumps({k: s.cutoff_s for k, s in smooth.items()}):
+            break
+        smooth = fitter.smoothness(noise)
+    _refuse_if_masked_out(tel, ch)
+    cutoffs = {k: s.cutoff_s for k, s in smooth.items()}
+    fits = fitter.channels(cutoffs)
+
+    position = fitter.splines(cutoffs)
+    euler, derived = _attitude(tel, ch, position, lower)
+    for a in _ATTITUDE:
+        # without derivative rows the sample weight cancels from a spline (only the cut-off
+        # counts), so the attitude is fitted at the recorder floor, whatever its estimate
+        fits[a] = ChannelFit(_floor(a), lower)
+        smooth[a] = Smoothness(lower, math.nan, "derived" if a in derived else "recorded")
+    traj = Trajectory(**position, **_fit_attitude(tel, euler, v_n, fits))
+    rec.smoothness, rec.masked, rec.dropped = smooth, ch.masked, ch.dropped
+    rec.derived_attitude = tuple(derived)
+    rec.figures = measure(traj, tel.t, tel.lat, tel.lon)
+    rec.verdict = verdict(rec.figures, envelope)
+    rec.seconds = time.perf_counter() - start
+    return traj, rec, euler
+
+
+def _fit_attitude(tel: Telemetry, euler: NDArray, v_n, fits) -> dict[str, BSpline]:
+    """The heading, pitch and roll splines of ``euler`` as ``fits`` say."""
+    obs = channel_observations(tel.t, tel.lat, tel.lon, tel.h, euler, v_n, fits)
+    return {
+        a: fit_spline(tel.t, y, sig, fits[a].cutoff_s, keep=keep)
+        for a, (y, sig, _, _, keep, _) in obs.items()
+        if a in _ATTITUDE
+    }
+
+
+def _attitude(tel, ch: Channels, position: dict[str, BSpline], lower_s: float):
+    """The recorded attitude, with what is absent or dropped derived from the motion.
+
+    Returns
+    -------
+    euler (n, 3) rad, and the names of the derived angles
+    """
+    derived = [a for a in _ATTITUDE if tel.euler is None or a in ch.dropped]
+    euler = np.zeros((len(tel.t), 3)) if tel.euler is None else tel.euler.copy()
+    if derived:
+        zero = fit_spline(tel.t, np.zeros(len(tel.t)), _floor("roll"), lower_s)
+        provisional = Trajectory(**position, heading=zero, pitch=zero, roll=zero)
+        coordinated = derive_attitude(tel.t, provisional)
+        for k, a in enumerate(_ATTITUDE):
+            if a in derived:
+                euler[:, k] = coordinated[:, k]
+    return euler, derived
+
+
+def _refuse_if_masked_out(tel: Telemetry, ch: Channels) -> None:
+    for name in ("latitude", "longitude", "height"):
+        share = 1.0 - float(np.mean(ch.keep[name]))
+        if share > MAX_MASKED_SHARE:
+            raise InputError(
+                f"{100 * share:.0f} % of the {name} samples contradict the other channels "
+                "(stale repeats or jumps): nothing consistent remains to reconstruct the motion "
+                "from.",
+                "Check the export: the positions should move as the velocity says; "
+                "`replay ingest --verbose` lists the masked ranges.",
+                path=tel.source,
+            )
