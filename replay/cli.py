@@ -84,6 +84,13 @@ def _parser() -> argparse.ArgumentParser:
     cch.add_argument("--clear", action="store_true", help="remove every cached MCAP")
     rep = sub.add_parser("report", help="the run's summary table from a .rrd alone")
     rep.add_argument("recording")
+    rep.add_argument("--json", action="store_true", help="the same figures as JSON, for scripts")
+    exp = sub.add_parser(
+        "export", help="every series of a run's .rrd as one table (parquet or csv, SI units)"
+    )
+    exp.add_argument("recording")
+    exp.add_argument("-o", "--output", required=True, help="X.parquet or X.csv")
+    exp.add_argument("--force", action="store_true", help="overwrite an existing output")
     obs = sub.add_parser(
         "observability", help="observability of 30 sensor/instrument errors on nine motions"
     )
@@ -129,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         "run": commands.cmd_run,
         "report": commands.cmd_report,
         "cache": commands.cmd_cache,
+        "export": commands.cmd_export,
         "compare": experiments.cmd_compare,
         "sweep": experiments.cmd_sweep,
         "observability": observability_cmd.cmd_observability,
