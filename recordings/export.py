@@ -23,7 +23,7 @@ column                                 from the recording
 ``observability/mu_i/<block>/<c>_log10``
 ``event``, ``event_level``             ``events`` (several at one time joined by ``"; "``)
 ``phase/flight``, ``phase/gnss``       the state lanes, carried forward to every row
-``smoother/...``                       the same names for the smoother's series, if recorded
+``smoother/<column>``                  the smoother's series, if recorded, named as the filter's
 =====================================  ==========================================================
 
 Left out: the ``-3sigma`` lines (the negated ``+3sigma``), the constant chi-square bounds, the
@@ -191,8 +191,8 @@ def column_for(recorded: str) -> Column | None:
         out = _nav_error_column(parts)
     elif parts[0] == FILTER and parts[1] in FILTER_KINDS:
         out = _state_column(parts, f"{FILTER}/{parts[1]}")
-    elif prefix and parts[0] in ("estimate", "sigma"):  # smoother/{estimate,sigma}/<block>
-        out = _state_column(parts, parts[0])
+    elif prefix and parts[0] in FILTER_KINDS:  # smoother/<kind>/<block>, named as the filter's
+        out = _state_column(parts, f"{FILTER}/{parts[0]}")
     else:
         raise KeyError(recorded)
     if out is None:

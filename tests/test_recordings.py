@@ -19,7 +19,7 @@ from fusion.filter import MEASUREMENTS as FILTER_MEASUREMENTS
 from fusion.result import Event, FilterSeries, NavSeries, RunResult, nav_error
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33, Layout
 from fusion.units import FACTORS
-from recordings import report, rrd
+from recordings import export, report, rrd
 from recordings.reader import Recording, load_tensor
 from replay import cli, commands
 from replay.errors import InputError
@@ -621,6 +621,22 @@ def test_export_events_and_phases(exported):
     assert (table.loc[table.index < start, "phase/gnss"] == "available").all()
     landing = next(e.t for e in run.events if e.kind == "landing")
     assert (table.loc[table.index > landing, "phase/flight"] == "ground").all()
+
+
+def test_export_names_the_smoother_as_the_filter_and_refuses_unknown_series():
+    for recorded, name, factor in (
+        ("smoother/nav/latitude", "smoother/estimate/latitude_rad", math.pi / 180),
+        ("smoother/nav_error/longitude/+3sigma", "smoother/nav_sigma/east_m", 1 / 3),
+        ("smoother/sigma/gyro_bias/x", "smoother/filter/sigma/gyro_bias/x_radps",
+         math.radians(1.0) / 3600.0),
+        ("filter/estimate/accel_scale/y", "filter/estimate/accel_scale/y_ratio", 1e-6),
+        ("filter/truth/position/lat", "filter/truth/position/north_m", 1.0),
+    ):  # fmt: skip
+        col = export.column_for(recorded)
+        assert (col.name, col.factor) == (name, pytest.approx(factor, rel=1e-15)), recorded
+    assert export.column_for("nav_error/heading/-3sigma") is None
+    with pytest.raises(KeyError):
+        export.column_for("observability/table_of_something_new")
 
 
 def test_export_csv_is_the_same_table_and_outputs_are_kept(exported, written, tmp_path):
