@@ -297,10 +297,11 @@ def test_varying_up_force_separates_offset_and_scale_factor(name: str):
     g/2; in the roll manoeuvre (+-30 deg, no turn) g cos(alpha) and 0.87 of it; in the turn the
     load factor goes from 1 to 1/cos(25 deg) = 1.10; in the accelerated flight the angle of
     attack falls from 5.9 to 2.5 deg as the speed rises (f_y by 0.4 %, 0.04 m/s^2); in the climb
-    the pitch rises by 4 deg and the pull-up and level-off add V gamma' (up to 1.2 m/s^2). Each hold gives one equation ``da_y = Da_y
-    - f_y dk_y``; two different f_y determine both, so the direction (f_y, 1) is no longer
-    unobservable: neither state has a null share above the tolerance (the separation is weak
-    where the change is small against g: ``*`` or ``+``), and neither is the other's partner.
+    the pitch rises by 4 deg and the pull-up and level-off add V gamma' (up to 1.2 m/s^2). Each
+    hold gives one equation ``da_y = Da_y - f_y dk_y``; two different f_y determine both, so the
+    direction (f_y, 1) is no longer unobservable: neither state has a null share above the
+    tolerance (the separation is weak where the change is small against g: ``*`` or ``+``), and
+    neither is the other's partner.
     """
     got = _motion_classes(name)
     for q, c in got.items():
