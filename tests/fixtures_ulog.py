@@ -209,6 +209,11 @@ class SyntheticLog:
     def flight_time(self, stamp_us: NDArray) -> NDArray:
         return self.window[0] + (np.asarray(stamp_us, dtype=float) - self.t_start_us) / US_PER_S
 
+    def grid(self, streams) -> NDArray:
+        """The resampled streams' grid times (K+1,) in the flight's time, s."""
+        t0 = streams.metadata["run"]["t0_in_file_s"] - self.t_start_us / US_PER_S + self.window[0]
+        return t0 + np.r_[0.0, streams.imu.t]
+
 
 def flight_trajectory(duration: float, stationary: float, **kw) -> Trajectory:
     """The spline motion of :func:`synthetic_flight` (canonical table -> trajectory)."""
@@ -250,6 +255,7 @@ def synthetic_log(
     gnss_sample_zero: bool = False,
     utc_offset_us: int | None = None,
     gyro_drift_rps: float = 0.0,
+    attitude_noise_rad: float = 0.0,
 ) -> SyntheticLog:
     """Write a PX4-style log of ``window`` (s of flight time) of a synthetic flight.
 
@@ -263,6 +269,8 @@ def synthetic_log(
     names the last. ``gnss_sample_zero``: ``timestamp_sample`` of sensor_gps left 0 (as some
     PX4 drivers do). ``utc_offset_us``: ``time_utc_usec`` = timestamp + this. ``gyro_drift_rps``:
     a constant drift on every gyro axis (a MEMS gyro's 0.01 rad/s, say).
+    ``attitude_noise_rad``: white noise of this 1-sigma on the autopilot's heading, pitch and
+    roll (an estimator jittering at rest).
     """
     rng = np.random.default_rng(seed)
     traj = traj or flight_trajectory(*flight)
@@ -544,8 +552,9 @@ def synthetic_log(
             )
         att_us = stamps(att_hz, 100, offset_us=500)
         ma = traj.at(flight_t(att_us))
+        euler = ma.euler + rng.normal(0.0, 1.0, ma.euler.shape) * attitude_noise_rad
         # body forward-right-down to north-east-down: C = T_nhe2ned C_nb T_frd2xyz
-        c_ned_frd = frames.T_NHE2NED @ euler2mat(ma.euler) @ frames.T_FRD2XYZ
+        c_ned_frd = frames.T_NHE2NED @ euler2mat(euler) @ frames.T_FRD2XYZ
         topics.append(
             Topic(
                 "vehicle_attitude",

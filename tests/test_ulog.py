@@ -54,12 +54,6 @@ def logs(tmp_path_factory):
     return {"old": (folder / "old.ulg", old), "new": (folder / "new.ulg", new), "csv": csv}
 
 
-def grid_of(streams, log) -> np.ndarray:
-    """The streams' grid in the synthetic flight's time."""
-    t0 = streams.metadata["run"]["t0_in_file_s"] - log.t_start_us * 1e-6 + log.window[0]
-    return t0 + np.r_[0.0, streams.imu.t]
-
-
 def horizontal_m(lat_a, lon_a, lat_b, lon_b, h) -> np.ndarray:
     m, n = earth.principal_radii(lat_b)
     d_lon = np.angle(np.exp(1j * (lon_a - lon_b)))
@@ -116,7 +110,7 @@ def test_px4_projection_matches_the_writers_own():
 def test_ulog_streams_match_the_flight(logs, layout):
     path, log = logs[layout]
     streams, report = read_imu_log(path, "ulog", rate_hz=RATE_HZ)
-    grid = grid_of(streams, log)
+    grid = log.grid(streams)
     assert np.all(np.diff(streams.imu.t) > 0) and streams.imu.t[0] == pytest.approx(0.01)
     # increments: the integral of the sensor means, against the motion's exact integrals
     dth, dvl = log.traj.increments(grid)
