@@ -3,8 +3,9 @@
 Tabs: Overview (map, 3D attitude, altitude profile, radial error with 3 sigma, flight phase and
 GNSS lanes, events), Navigation (truth, estimate and GNSS per quantity), Navigation errors (per
 quantity with +-3 sigma), Instrument errors (estimate against truth per instrument block),
-Covariance (covariance and correlation tensors, sigma per block), Observability (mu and mu_i per
-block), Innovations (per measurement component with +-3 sigma, NIS with its chi-square bounds).
+Covariance (the correlation tensor with a legend of its states, sigma per block), Observability
+(mu, a null-space lane per state, mu_i per block), Innovations (per measurement component with
++-3 sigma, NIS with its chi-square bounds).
 """
 
 from __future__ import annotations
@@ -182,12 +183,39 @@ def instrument_errors(layout: Layout) -> rrb.Container:
     return rrb.Grid(*views, grid_columns=min(GRID_COLUMNS, len(views)), name="Instrument errors")
 
 
+#: the legend of the correlation heat map: which state each row and column is
+CORRELATION_LEGEND = "legend/correlation"
+
+
+def correlation_legend(layout: Layout) -> str:
+    """Markdown: the row/column index of every state of the correlation tensor, by block in the
+    registry's order (a tensor cannot carry labels per index)."""
+    out = [
+        "**Posterior correlation** rho_ij = P_ij / (sigma_i sigma_j), dimensionless, -1 (cyan) "
+        "to +1 (yellow), at the time cursor. Row and column i are state i:",
+        "",
+        "| rows / columns | block | states | unit |",
+        "|---|---|---|---|",
+    ]
+    for b in layout.blocks:
+        idx = layout.index[b]
+        comps = ", ".join(BLOCKS[b].components)
+        out.append(f"| {idx.start}-{idx.stop - 1} | {b} | {comps} | {BLOCKS[b].unit} |")
+    return "\n".join(out)
+
+
 def covariance(layout: Layout) -> rrb.Container:
     """Covariance and correlation side by side, the sigma of every block below."""
     diverging = rrb.TensorScalarMapping(colormap=rr.components.Colormap.CyanToYellow)
     # P itself stays in the file (filter/covariance, SI) but is not shown: its variances span
     # 1e-16 rad^2 to m^2, so a heat map of it is one flat colour; the correlation is readable.
-    tensors = rrb.TensorView(origin=_abs(CORRELATION), name="Correlation", scalar_mapping=diverging)
+    heat = rrb.TensorView(
+        origin=_abs(CORRELATION),
+        name="Posterior correlation rho_ij, -1 (cyan) to +1 (yellow); rows, columns: states",
+        scalar_mapping=diverging,
+    )
+    legend = rrb.TextDocumentView(origin=_abs(CORRELATION_LEGEND), name="Correlation: which state")
+    tensors = rrb.Horizontal(heat, legend, column_shares=[3, 2])
     sigmas = rrb.Grid(
         *[
             series_view(
@@ -200,11 +228,45 @@ def covariance(layout: Layout) -> rrb.Container:
     return rrb.Vertical(tensors, sigmas, name="Covariance")
 
 
+#: one state lane per state: is its direction in the null space of the sliding window (mu_i
+#: infinite, a gap in its mu_i line) or not (outside ``observability/**``, whose entities are
+#: all scalar series)
+NULL_SPACE = "null_space"
+NULL_SPACE_COLORS = {
+    "observable": 0x43A047FF,
+    "in the null space": 0xE53935FF,
+    "not computed": 0x9E9E9EFF,
+}
+
+
+def null_space_path(state: str) -> str:
+    """``null_space/<block>/<component>``."""
+    return f"{NULL_SPACE}/{state}"
+
+
 def observability(layout: Layout) -> rrb.Container:
-    mu_i = [series_view(origin=_abs(mu_i_path(b)), name=f"mu_i {b}") for b in layout.blocks]
+    mu_i = [
+        series_view(
+            origin=_abs(mu_i_path(b)),
+            name=f"mu_i {b}: log10 max_j |M+_ij|, prior-scaled (gap: in the null space)",
+        )
+        for b in layout.blocks
+    ]
+    mu = series_view(
+        origin=_abs(MU),
+        name="mu: log10 pseudo-determinant of the prior-scaled M^T M within its rank "
+        "(eq. 17, 600 s window)",
+    )
+    lanes = rrb.StateTimelineView(
+        origin=_abs(NULL_SPACE),
+        name="Per state: in the null space (red, mu_i infinite) or observable (green)",
+        time_view=whole_flight(),
+    )
     return rrb.Vertical(
-        series_view(origin=_abs(MU), name="mu"),
+        mu,
+        lanes,
         rrb.Grid(*mu_i, grid_columns=GRID_COLUMNS, name="mu_i"),
+        row_shares=[1, 3, 3],
         name="Observability",
     )
 

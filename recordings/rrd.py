@@ -164,7 +164,7 @@ def log_run(rec: rr.RecordingStream, run: RunResult) -> None:
     log_navigation(rec, run)
     log_navigation_errors(rec, run)
     log_filter_states(rec, run)
-    log_covariance(rec, run.t, run.filt.covariance)
+    log_covariance(rec, run.t, run.filt.covariance, run.filt.layout)
     log_innovations(rec, run.t, run.filt)
     log_nees(rec, run)
     log_observability(rec, run.t, run.filt)
@@ -400,8 +400,14 @@ def correlation(covariance: NDArray) -> NDArray:
     return np.nan_to_num(rho, nan=0.0, posinf=0.0, neginf=0.0)
 
 
-def log_covariance(rec: rr.RecordingStream, t: NDArray, covariance: NDArray) -> None:
-    """The posterior covariance (SI units) and its correlation matrix at every step."""
+def log_covariance(
+    rec: rr.RecordingStream, t: NDArray, covariance: NDArray, layout: Layout | None = None
+) -> None:
+    """The posterior covariance (SI units) and its correlation matrix at every step; with the
+    ``layout``, the legend of the correlation heat map (which state each row is)."""
+    if layout is not None:
+        legend = rr.TextDocument(bp.correlation_legend(layout), media_type="text/markdown")
+        rec.log(bp.CORRELATION_LEGEND, legend, static=True)
     send_tensors(rec, COVARIANCE, t, covariance, lambda p: p.astype(TENSOR_DTYPE))
     send_tensors(rec, CORRELATION, t, covariance, lambda p: correlation(p).astype(TENSOR_DTYPE))
 
@@ -534,11 +540,40 @@ def log_nees(rec: rr.RecordingStream, run: RunResult) -> None:
 
 
 def log_observability(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> None:
-    """mu and every mu_i, logged even when NaN (not computed yet)."""
-    send_series(rec, MU, t, filt.mu, lines(["mu"], [bp.ESTIMATE]))
+    """mu (log10 of the pseudo-determinant within the rank of the prior-scaled M^T M) and every
+    log10 mu_i, logged even when NaN (not computed yet); +inf where a state is in the null
+    space, which a line shows as a gap, so a lane per state says it (:func:`log_null_space`)."""
+    send_series(rec, MU, t, filt.mu, lines(["log10 mu within the rank"], [bp.ESTIMATE]))
     for block in filt.layout.blocks:
         style = bp.component_lines(BLOCKS[block].components)
         send_series(rec, mu_i_path(block), t, filt.mu_i[:, filt.layout.index[block]], style)
+    log_null_space(rec, t, filt)
+
+
+def null_space_states(mu_i: NDArray) -> tuple[NDArray, list[str]]:
+    """Where one state's mu_i (S,) changes between observable (finite), in the null space (+inf)
+    and not computed (NaN): the step indices of the changes and the new states."""
+    names = list(bp.NULL_SPACE_COLORS)  # observable, in the null space, not computed
+    code = np.where(np.isnan(mu_i), 2, np.where(np.isinf(mu_i), 1, 0))
+    change = np.r_[True, code[1:] != code[:-1]] if len(code) else np.zeros(0, bool)
+    idx = np.nonzero(change)[0]
+    return idx, [names[c] for c in code[idx]]
+
+
+def log_null_space(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> None:
+    """A state lane per state (``null_space/<block>/<component>``)."""
+    values = list(bp.NULL_SPACE_COLORS)
+    colors = bp.rgba([bp.NULL_SPACE_COLORS[v] for v in values])
+    config = rr.StateConfiguration(values=values, colors=colors)
+    for i, name in enumerate(filt.layout.names):
+        path = bp.null_space_path(name)
+        idx, states = null_space_states(filt.mu_i[:, i])
+        if not len(idx):
+            continue
+        rec.log(path, config, static=True)
+        rec.send_columns(
+            path, indexes=[time_column(t[idx])], columns=rr.StateChange.columns(state=states)
+        )
 
 
 # ---------------------------------------------------------------------------------------------
