@@ -60,6 +60,13 @@ HEADING_ALLOWANCE_RAD = math.radians(30.0)
 #: pitch vs flight-path angle (angle of attack) and roll vs a coordinated turn's roll
 PITCH_ALLOWANCE_RAD = math.radians(15.0)
 ROLL_ALLOWANCE_RAD = math.radians(15.0)
+#: the channels that can vouch for (or against) the horizontal positions
+HORIZONTAL_WITNESSES = ("ground speed", "track", "heading")
+#: running-median window (samples) of the positions-minus-integrated-velocity offset
+OFFSET_WINDOW = 11
+#: share of each step's distance the offset may wander by without being a jump: trapezoids
+#: over 1 s steps of a turning aircraft's velocity miss the arc by ~0.2 % of the step
+OFFSET_SHARE = 0.02
 
 
 @dataclass(frozen=True)
@@ -114,7 +121,9 @@ class Channels:
     """The track's channels in local metres and their masks.
 
     north, east, up : (n,) m from the first sample; speed, track, climb : (n,) m/s, rad, m/s
-    from the velocity (None without one); heading, pitch, roll : (n,) rad or None
+    from the velocity (None without one); euler : (n, 3) rad or None
+    raw : the latitude, longitude and height as read (a repeat is a repeat of these, not of
+    the metres, which move with the height through the radius)
     keep : (n,) bool per channel name of :class:`Masked` (True = fitted)
     """
 
@@ -127,6 +136,7 @@ class Channels:
     track: NDArray | None
     climb: NDArray | None
     euler: NDArray | None
+    raw: dict[str, NDArray] = field(default_factory=dict)
     keep: dict[str, NDArray] = field(default_factory=dict)
     masked: list[Masked] = field(default_factory=list)
     agreements: list[Agreement] = field(default_factory=list)
@@ -156,7 +166,8 @@ def local_channels(
     if v_n is not None:
         keep |= {"horizontal velocity": ones.copy(), "vertical speed": ones.copy()}
     return Channels(t, line, north, east, up=h - h[0], speed=speed, track=track, climb=climb,
-                    euler=euler, keep=keep)  # fmt: skip
+                    euler=euler, raw={"latitude": lat, "longitude": lon, "height": h},
+                    keep=keep)  # fmt: skip
 
 
 def _ranges(mask: NDArray) -> list[tuple[int, int]]:
@@ -183,17 +194,20 @@ def record(ch: Channels, channel: str, kind: str, mask: NDArray) -> None:
         )
 
 
-def stale_repeats(t: NDArray, y: NDArray, rate: NDArray | None, sigma: float) -> NDArray:
+def stale_repeats(
+    t: NDArray, raw: NDArray, y: NDArray, rate: NDArray | None, sigma: float
+) -> NDArray:
     """Held samples of ``y`` (m) that the motion should have moved: (n,) bool.
 
     Parameters
     ----------
-    t : (n,) s; y : (n,) m
+    t : (n,) s; raw : (n,) the channel as read (held = equal to the sample before, bit for
+        bit); y : (n,) m, the same in metres
     rate : (n,) m/s, the rate of ``y`` the other channels give (velocity), or None: then the
         rate across each hold is the channel's own change to the next new value
     sigma : m, the channel's noise
     """
-    held = np.r_[False, y[1:] == y[:-1]]
+    held = np.r_[False, raw[1:] == raw[:-1]]
     out = np.zeros(len(y), dtype=bool)
     if not held.any():
         return out
@@ -221,7 +235,39 @@ def mask_stale(ch: Channels, sigma: dict[str, float]) -> None:
         rates = (None, None, None)
     coords = (("latitude", ch.north), ("longitude", ch.east), ("height", ch.up))
     for (name, y), rate in zip(coords, rates, strict=True):
-        record(ch, name, "stale repeat", stale_repeats(ch.t, y, rate, sigma[name]))
+        held = stale_repeats(ch.t, ch.raw[name], y, rate, sigma[name])
+        record(ch, name, "stale repeat", held)
+
+
+def offset_jumps(
+    t: NDArray, y: NDArray, rate: NDArray, sigma: float, keep: NDArray, sigmas: float
+) -> NDArray:
+    """Samples of ``y`` (m) off the motion the velocity describes: (n,) bool.
+
+    ``y - integral(rate)`` is the position's offset from the path the velocity integrates to:
+    noise plus a slow drift (velocity bias, latency). A jump of the position, for one sample or
+    a few (fewer than half of ``OFFSET_WINDOW``), stands out from its running median by more
+    than ``sigmas`` times the offset's own robust scale (at least ``sigma``) plus
+    ``OFFSET_SHARE`` of the step's distance. Before any fit, so that a jump cannot pull the fit
+    onto its neighbours.
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from ingest.noise import clipped_rms
+
+    moved = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+    off = np.where(keep, y - moved, np.nan)
+    half = OFFSET_WINDOW // 2
+    if len(t) < OFFSET_WINDOW:
+        return np.zeros(len(t), dtype=bool)
+    padded = np.pad(off, half, mode="edge")
+    with np.errstate(all="ignore"):
+        med = np.nanmedian(sliding_window_view(padded, OFFSET_WINDOW), axis=1)
+    dev = off - med
+    ok = keep & np.isfinite(dev)
+    scale = max(sigma, clipped_rms(dev[ok])) if ok.any() else sigma
+    step = np.abs(rate) * np.gradient(t)
+    return ok & (np.abs(dev) > sigmas * scale + OFFSET_SHARE * step)
 
 
 def _windows(ch: Channels, keep: NDArray) -> tuple[NDArray, NDArray]:
@@ -321,7 +367,12 @@ def judge(ch: Channels, found: list[Agreement]) -> tuple[dict[str, str], str]:
     failing = [a for a in found if not a.agrees]
     if not failing:
         return {}, ""
-    on_positions = [a for a in found if a.witness == "positions" and a.judged]
+    # the horizontal positions are supported by the horizontal channels only (pitch and roll
+    # agree with a path that goes anywhere at the right climb and turn rate)
+    on_positions = [
+        a for a in found
+        if a.witness == "positions" and a.judged and a.channel in HORIZONTAL_WITNESSES
+    ]  # fmt: skip
     supported = any(a.agrees for a in on_positions)
     others_agree = any(a.agrees and a.judged for a in found if a.witness == "track")
     if on_positions and not supported and others_agree:

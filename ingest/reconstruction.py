@@ -41,6 +41,7 @@ from ingest.consistency import (
     judge,
     local_channels,
     mask_stale,
+    offset_jumps,
     record,
 )
 from ingest.envelope import TRANSPORT, Envelope, Figures, measure, verdict
@@ -373,8 +374,9 @@ def reconstruct(
     ch = local_channels(tel.t, tel.line, tel.lat, tel.lon, tel.h, tel.v_n, tel.euler)
     priors = _priors(tel, settings)
     noise = estimate_noise(tel, ch)
-    first = {k: (v if math.isfinite(v) else priors[k]) for k, v in noise.items()}
+    first = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
     mask_stale(ch, first)
+    _mask_offset_jumps(ch, first)
     ch.dropped, wrong = judge(ch, agreements(ch, first))
     if wrong:
         raise InputError(
@@ -442,6 +444,18 @@ def _attitude(tel, ch: Channels, position: dict[str, BSpline], lower_s: float):
             if a in derived:
                 euler[:, k] = coordinated[:, k]
     return euler, derived
+
+
+def _mask_offset_jumps(ch: Channels, sigma: dict[str, float]) -> None:
+    """Position jumps against the integrated velocity (:func:`offset_jumps`), before the fit."""
+    if ch.speed is None:
+        return
+    rates = (ch.speed * np.cos(ch.track), ch.speed * np.sin(ch.track), ch.climb)
+    coords = (("latitude", ch.north), ("longitude", ch.east), ("height", ch.up))
+    for (name, y), rate in zip(coords, rates, strict=True):
+        vel = "vertical speed" if name == "height" else "horizontal velocity"
+        keep = ch.keep[name] & ch.keep[vel]
+        record(ch, name, "jump", offset_jumps(ch.t, y, rate, sigma[name], keep, JUMP_SIGMAS))
 
 
 def _refuse_if_masked_out(tel: Telemetry, ch: Channels) -> None:
