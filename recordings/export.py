@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -103,11 +104,11 @@ COLUMN_ORDER = (
 DROPPED = {NIS_BOUNDS, NEES_BOUNDS, f"{SMOOTHER}/radial_vs_filter"}  # constants, duplicates
 
 
-class Column:
+class Column(NamedTuple):
     """How one recorded column is exported: its new name and the factor to SI."""
 
-    def __init__(self, name: str, factor: float = 1.0) -> None:
-        self.name, self.factor = name, factor
+    name: str
+    factor: float = 1.0
 
 
 def _si(unit: str) -> tuple[str, float]:
@@ -253,6 +254,7 @@ def write(source: str | Path, output: str | Path, force: bool = False) -> pd.Dat
         The table written (index ``flight_time_s``).
     """
     output = Path(output)
+    refuse_input_as_output(source, output)
     fmt = FORMATS.get(output.suffix.lower())
     if fmt is None:
         raise InputError(
@@ -260,7 +262,6 @@ def write(source: str | Path, output: str | Path, force: bool = False) -> pd.Dat
             f"Name the output with one of {', '.join(FORMATS)}.",
             path=output,
         )
-    refuse_input_as_output(source, output)
     refuse_existing(output, force)
     rec, _ = open_run(source)
     table = series_table(rec)

@@ -134,8 +134,8 @@ HEAD_BYTES = 256
 UNREADABLE_FIX = "Give the .rrd that `replay run` wrote, whole (`replay run INPUT` makes one)."
 
 
-def open_store(path: Path):
-    """rerun's lazy store of ``path``, or an :class:`InputError` naming what is wrong."""
+def open_reader(path: Path) -> RrdReader:
+    """rerun's reader of ``path``, or an :class:`InputError` naming what is wrong."""
     if not path.is_file():
         what = "it is a directory." if path.is_dir() else "the file does not exist."
         raise InputError(what, "Check the path.", path=path)
@@ -175,7 +175,7 @@ class Recording:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._reader = open_store(self.path)
+        self._reader = open_reader(self.path)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")

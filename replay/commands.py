@@ -420,9 +420,7 @@ def cmd_export(args) -> int:
     from recordings import export
 
     source, out = Path(args.recording), Path(args.output)
-    refuse_input_as_output(source, out)
-    refuse_existing(out, args.force)
-    frame = export.write(source, out, force=args.force)
+    frame = export.write(source, out, force=args.force)  # refuses before it reads
     console.print(f"{source} -> {_size(out)}: {len(frame)} rows, {len(frame.columns)} columns")
     return 0
 
