@@ -114,9 +114,8 @@ def read_inputs(rec: Recording, meta: dict) -> SummaryInputs:
 
 def read_instruments(rec: Recording, layout: dict) -> list[InstrumentFinal]:
     """Each instrument state at the last filter step, as recorded (display units)."""
-    last = {
-        kind: rec.load(f"{FILTER}/{kind}/**").dropna(how="all").iloc[-1] for kind in FINAL_KINDS
-    }
+    # the last filter step, as the run takes it (a real log's instrument truth is all NaN)
+    last = {kind: rec.load(f"{FILTER}/{kind}/**").iloc[-1] for kind in FINAL_KINDS}
     rows = []
     for name in layout["names"]:
         block = name.split("/")[0]

@@ -446,6 +446,16 @@ def test_report_figures_are_the_runs_bit_for_bit(written):
     assert meta["outages"] == [list(o) for o in run.outages]
 
 
+def test_report_of_a_run_without_instrument_truth(tmp_path):
+    """A real log has no truth of the instrument errors (NaN): the report says so, as the run."""
+    run = synthetic_run(steps=60)
+    run.filt.truth[:, run.filt.layout.instrument] = np.nan
+    path = rrd.write(run, tmp_path / "real.rrd")
+    got, _ = report.read_figures(path)
+    assert json.dumps(got.as_dict()) == json.dumps(summary.run_figures(run).as_dict())
+    assert all(math.isnan(r.truth) and math.isfinite(r.estimate) for r in got.instruments)
+
+
 def test_report_figures_follow_the_stated_rules(written):
     """Against the synthetic run's construction, not against fusion.summary's code."""
     run, path = written
