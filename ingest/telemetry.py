@@ -1058,6 +1058,7 @@ def read_telemetry(
     *,
     sort: bool = False,
     split: bool = False,
+    aircraft: str | None = None,
 ) -> Telemetry:
     """Read a telemetry CSV into project units and axes, checking it on the way.
 
@@ -1076,6 +1077,10 @@ def read_telemetry(
         Accept gaps longer than ``GAP_MAX_S``: they are returned in ``Telemetry.breaks`` for
         :func:`ingest.segments.split_segments` instead of being an error. ``replay`` reads with
         True.
+    aircraft : str, optional
+        In a file of several aircraft (``AIRCRAFT_COLUMNS``: several icao24 addresses or
+        callsigns), the one to keep (either, case-insensitive); without it such a file is
+        refused with the list of aircraft (:func:`one_aircraft`).
 
     Returns
     -------
@@ -1104,6 +1109,7 @@ def read_telemetry(
         ) from None
     sha256 = hashlib.sha256(data).hexdigest()
     df, lines, _ = _parse_csv(path, data)
+    df, lines = one_aircraft(path, df, lines, aircraft)
     r = _Reader(path, cmap, df, lines)
 
     blank = _empty_cells(df).all(axis=1).to_numpy()
@@ -1420,3 +1426,47 @@ def _check_specific_force(r: _Reader, f_b: NDArray, lines: NDArray) -> None:
         f"Check the specific-force columns: {hint}",
         where=", ".join(r.col(c) for c in SPECIFIC_FORCE),
     )
+
+
+#: columns naming the aircraft of a row (ADS-B, OpenSky, traffic), in the order asked
+AIRCRAFT_COLUMNS = ("icao24", "callsign")
+
+
+def one_aircraft(
+    path: Path, df: pd.DataFrame, lines: NDArray, aircraft: str | None
+) -> tuple[pd.DataFrame, NDArray]:
+    """The rows of one aircraft: all rows when the file names one (or none), those of
+    ``aircraft`` (an icao24 or a callsign, case-insensitive) when it names several; a file of
+    several aircraft without ``aircraft`` is refused with their list."""
+    named = {c.lower(): c for c in df.columns if c.lower() in AIRCRAFT_COLUMNS}
+    ids = {
+        key: df[col].astype("string").str.strip().str.lower()
+        for key in AIRCRAFT_COLUMNS
+        if (col := named.get(key)) is not None
+    }
+    found = {key: sorted(v.dropna().unique()) for key, v in ids.items()}
+    if aircraft is None:
+        several = {k: v for k, v in found.items() if len(v) > 1}
+        if not several:
+            return df, lines
+        key, values = next(iter(several.items()))
+        listed = ", ".join(f"{v} ({int((ids[key] == v).sum())} rows)" for v in values[:LIST_LINES])
+        more = f" ... ({len(values)} in all)" if len(values) > LIST_LINES else ""
+        raise InputError(
+            f"the file holds {len(values)} aircraft by its '{named[key]}' column: {listed}{more}.",
+            "Name the one to replay (the aircraft option, icao24 or callsign) or keep its rows "
+            "only.",
+            path=path,
+        )
+    want = aircraft.strip().lower()
+    keep = np.zeros(len(df), dtype=bool)
+    for v in ids.values():
+        keep |= (v == want).fillna(False).to_numpy(dtype=bool)
+    if not keep.any():
+        listed = "; ".join(f"{named[k]}: {', '.join(v[:LIST_LINES])}" for k, v in found.items())
+        raise InputError(
+            f"no rows of the aircraft {aircraft!r} ({listed or 'no icao24 or callsign column'}).",
+            "Give one of the listed icao24 addresses or callsigns.",
+            path=path,
+        )
+    return df[keep].reset_index(drop=True), lines[keep]

@@ -39,6 +39,8 @@ def ingest_summary(report: IngestReport, timings: bool = True) -> None:
         rows.append([f"spline - samples RMS, {k}", np.array2string(v, precision=4)])
     for k, v in report.sensor_rms.items():
         rows.append([f"recorded - trajectory RMS, {k}", np.array2string(v, precision=5)])
+    if report.reconstruction is not None:  # verdict, figures, noise, cut-offs, masks
+        rows.extend(report.reconstruction.summary_rows())
     if report.output:
         rows.append(["output", _size(report.output, report.output_bytes)])
     for k, v in report.timings.items() if timings else ():

@@ -383,3 +383,19 @@ def test_figures_go_into_the_mcap_metadata(bundled_segment) -> None:
     assert set(meta["figures"]) == {f.name for f in dataclasses.fields(Figures)}
     assert meta["masked"] == [] and meta["dropped"] == {}
     json.dumps(meta)
+
+
+def test_a_file_of_several_aircraft_is_refused_or_filtered(tmp_path) -> None:
+    d = pd.read_csv(TRACK)
+    other = d.iloc[:300].assign(icao24="3c6444", callsign="DLH4AB ")
+    both = pd.concat([d, other])
+    path = tmp_path / "two.csv"
+    both.to_csv(path, index=False)
+    with pytest.raises(InputError, match=r"2 aircraft .*'icao24'.*3c6444 \(300 rows\)"):
+        read_telemetry(path, "adsb", sort=True)
+    tel = read_telemetry(path, "adsb", sort=True, aircraft="484506")
+    assert len(tel) == len(d)
+    tel = read_telemetry(path, "adsb", sort=True, aircraft="dlh4ab")
+    assert len(tel) == 300 and tel.line[0] == len(d) + 2  # the lines of the file
+    with pytest.raises(InputError, match="no rows of the aircraft 'KLM1'"):
+        read_telemetry(path, "adsb", aircraft="KLM1")
