@@ -181,8 +181,8 @@ class MotionStudy:
 
     names : the quantities; cells : one per quantity, both classes; spectrum : the algebraic
     spectrum of the nominal M over the whole motion; common_rotation : |M q| / s_max for the
-    three directions of a rotation common to both triads, along the nominal model, the
-    filter's own model, and ``replay run``'s;
+    three directions of a rotation common to both triads, along the nominal model and the
+    filter's own model;
     covariance : the filter's normalised covariance at the end; seconds : wall time
     """
 
@@ -238,9 +238,6 @@ def study_motion(
         "nominal": common_rotation_residual(lin, euler_end, m),
         "filter": common_rotation_residual(
             filter_model_linearisation(result, profile), result.lin_nav.euler[-1]
-        ),
-        "replay run": common_rotation_residual(
-            ob.linearise_run(result, profile), result.lin_nav.euler[-1]
         ),
     }
     view = ob.covariance_view(p_end, prior, layout)
@@ -542,9 +539,7 @@ def cmd_observability(args) -> int:
     write_details_csv(details, studies)
     write_rrd(rrd, studies, force=True)
     print_study(studies, total)
-    console.print(
-        f"classes: {out}; numbers: {details}; recording: {rrd}"
-    )
+    console.print(f"classes: {out}; numbers: {details}; recording: {rrd}")
     return 0
 
 
