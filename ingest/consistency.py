@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from fusion import earth
 from fusion.rotation import wrap_pi
-from fusion.units import FACTORS
+from fusion.units import FACTORS, STANDARD_GRAVITY
 
 #: a held value is stale once the motion moves it this many noise sigmas away
 STALE_SIGMAS = 4.0
@@ -60,6 +60,10 @@ HEADING_ALLOWANCE_RAD = math.radians(30.0)
 #: pitch vs flight-path angle (angle of attack) and roll vs a coordinated turn's roll
 PITCH_ALLOWANCE_RAD = math.radians(15.0)
 ROLL_ALLOWANCE_RAD = math.radians(15.0)
+#: recorded specific force and rate against those of the motion the positions describe, as
+#: 10 s means: turbulence and vibration average out, a wrong axis, sign or unit does not
+FORCE_ALLOWANCE_MPS2 = 0.1 * STANDARD_GRAVITY
+RATE_ALLOWANCE_RPS = 1.0 * FACTORS["deg"]
 #: the channels that can vouch for (or against) the horizontal positions
 HORIZONTAL_WITNESSES = ("ground speed", "track", "heading")
 #: running-median window (samples) of the positions-minus-integrated-velocity offset
@@ -352,6 +356,28 @@ def _attitude_agreements(ch: Channels, keep_h: NDArray, noise_h: float) -> list[
         rec = _mean(ch.t, ch.euler[:, 2], i, j)
         bad = moving & (np.abs(rec - roll) > ROLL_ALLOWANCE_RAD)
         out.append(Agreement("roll", "positions", int(np.sum(bad)), int(np.sum(moving))))
+    return out
+
+
+def sensor_agreements(
+    t: NDArray, recorded: dict[str, NDArray | None], fitted: dict[str, NDArray]
+) -> list[Agreement]:
+    """Recorded specific force and angular rate (n, 3) against the motion's (the positions'
+    derivatives through the fit), over ``WINDOW_S`` windows of the samples: a window fails
+    when any axis's mean differs by more than its allowance."""
+    allowance = {"specific force": FORCE_ALLOWANCE_MPS2, "angular rate": RATE_ALLOWANCE_RPS}
+    edges = np.searchsorted(t, np.arange(t[0], t[-1] + WINDOW_S, WINDOW_S))
+    edges = np.unique(np.clip(edges, 0, len(t)))
+    out = []
+    for name, rec in recorded.items():
+        if rec is None or len(edges) < 2:
+            continue
+        c = np.concatenate([np.zeros((1, 3)), np.cumsum(rec - fitted[name], axis=0)])
+        counts = np.diff(edges)[:, None]
+        ok = counts[:, 0] > 0
+        mean = (c[edges[1:]] - c[edges[:-1]])[ok] / counts[ok]
+        bad = np.any(np.abs(mean) > allowance[name], axis=1)
+        out.append(Agreement(name, "positions", int(np.sum(bad)), int(bad.size)))
     return out
 
 

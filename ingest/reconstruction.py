@@ -43,7 +43,9 @@ from ingest.consistency import (
     mask_stale,
     offset_jumps,
     record,
+    sensor_agreements,
 )
+from ingest.consistency import WINDOW_S as AGREEMENT_WINDOW_S
 from ingest.envelope import TRANSPORT, Envelope, Figures, measure, verdict
 from ingest.noise import clipped_rms, difference_sigma
 from ingest.smoothing import MAX_CUTOFF_S, Smoothness, choose_cutoff
@@ -172,7 +174,6 @@ class Reconstruction:
             "masked_samples": sum(m.samples for m in self.masked),
             "dropped": dict(self.dropped),
             "derived_attitude": list(self.derived_attitude),
-            "seconds": self.seconds,
         }
 
 
@@ -411,6 +412,7 @@ def reconstruct(
     traj = Trajectory(**position, **_fit_attitude(tel, euler, v_n, fits))
     rec.smoothness, rec.masked, rec.dropped = smooth, ch.masked, ch.dropped
     rec.derived_attitude = tuple(derived)
+    _check_sensors(tel, traj, rec)
     rec.figures = measure(traj, tel.t, tel.lat, tel.lon)
     rec.verdict = verdict(rec.figures, envelope)
     rec.seconds = time.perf_counter() - start
@@ -444,6 +446,22 @@ def _attitude(tel, ch: Channels, position: dict[str, BSpline], lower_s: float):
             if a in derived:
                 euler[:, k] = coordinated[:, k]
     return euler, derived
+
+
+def _check_sensors(tel: Telemetry, traj: Trajectory, rec: Reconstruction) -> None:
+    """Recorded specific force and rate against the reconstructed motion's: a contradicting
+    one is named among the dropped (it never builds the IMU, which comes from the motion)."""
+    if tel.f_b is None and tel.w_b is None:
+        return
+    f_b, w_b = traj.at(tel.t).sensed()
+    recorded = {"specific force": tel.f_b, "angular rate": tel.w_b}
+    for a in sensor_agreements(tel.t, recorded, {"specific force": f_b, "angular rate": w_b}):
+        if not a.agrees:
+            rec.dropped[a.channel] = (
+                f"the recorded {a.channel} contradicts the motion of the positions in "
+                f"{a.failed} of {a.windows} windows of {AGREEMENT_WINDOW_S:.0f} s "
+                f"({100 * a.share:.0f} %: an axis, sign or unit?); it is only compared, never used"
+            )
 
 
 def _mask_offset_jumps(ch: Channels, sigma: dict[str, float]) -> None:

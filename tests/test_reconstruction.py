@@ -302,6 +302,22 @@ def test_bundled_flight_unchanged_and_nothing_masked() -> None:
     assert rec.figures.track_median_m < 0.01  # spline - samples: millimetres
 
 
+def test_recorded_rates_against_the_motion(bundled_segment, tmp_path) -> None:
+    """The bundled flight's recorded specific force and rate agree with its positions'
+    derivatives through the 360 deg orbit; with the rate about the up axis of the wrong sign
+    (an axis convention mixed up), the rate contradicts them, and is named."""
+    path = bundled_segment(1780.0, 2000.0)
+    tel = read_telemetry(path)
+    assert tel.f_b is not None and tel.w_b is not None
+    _, rec, _ = reconstruct(tel)
+    assert rec.dropped == {}
+    flipped = pd.read_csv(path).assign(wy_dps=lambda d: -d.wy_dps)
+    flipped.to_csv(tmp_path / "flipped.csv", index=False)
+    _, rec, _ = reconstruct(read_telemetry(tmp_path / "flipped.csv"))
+    assert list(rec.dropped) == ["angular rate"]
+    assert "recorded angular rate contradicts the motion" in rec.dropped["angular rate"]
+
+
 # ---------------------------------------------------------------------------------------------
 # the real ADS-B sample
 
