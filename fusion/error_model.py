@@ -41,14 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.rotation import (
-    body_rate_to_euler_rate,
-    body_rate_to_euler_rate_derivatives,
-    euler2mat,
-    euler2mat_derivatives,
-    euler2mat_into,
-    skew,
-)
+from fusion.rotation import euler2mat_into
 from fusion.states import LAYOUT_33, LAYOUT_ALL, Layout
 
 L = LAYOUT_ALL
@@ -76,91 +69,12 @@ def sensor_error_jacobian(u: NDArray) -> NDArray:
     """d(sensor error)/d(bias, scale, misalignment) for one triad at true output ``u`` (3,).
 
     Eqs. (10)-(15): columns are the 3 biases, 3 scale factors and the six misalignments in the
-    order (xy, xz, yx, yz, zx, zy); shape (3, 12).
+    order (xy, xz, yx, yz, zx, zy); shape (3, 12). (:func:`_sensor_error_jacobian_into`, the
+    compiled form F is built from.)
     """
-    x, y, z = u
     j = np.zeros((3, 12))
-    j[:, 0:3] = np.eye(3)
-    j[:, 3:6] = -np.diag(u)
-    j[0, 6], j[0, 7] = -z, y  # m_XY, m_XZ
-    j[1, 8], j[1, 9] = z, -x  # m_YX, m_YZ
-    j[2, 10], j[2, 11] = -y, x  # m_ZX, m_ZY
+    _sensor_error_jacobian_into(np.asarray(u, dtype=float), j)
     return j
-
-
-def _rate_derivatives(lat: float, h: float, v: NDArray):
-    """Earth and transport rates and their derivatives w.r.t. lat, h and v (N, H, E)."""
-    m, n = earth.principal_radii(lat)
-    dm, dn = earth.principal_radii_derivative(lat)
-    s, c, t = np.sin(lat), np.cos(lat), np.tan(lat)
-    rm, rn = m + h, n + h
-    w_ie = earth.RATE * np.array([c, s, 0.0])
-    dw_ie_dlat = earth.RATE * np.array([-s, c, 0.0])
-    w_en = np.array([v[2] / rn, v[2] * t / rn, -v[0] / rm])
-    dw_en_dlat = np.array(
-        [-v[2] * dn / rn**2, v[2] * (1.0 / (c * c * rn) - t * dn / rn**2), v[0] * dm / rm**2]
-    )
-    dw_en_dh = np.array([-v[2] / rn**2, -v[2] * t / rn**2, v[0] / rm**2])
-    dw_en_dv = np.array([[0.0, 0.0, 1.0 / rn], [0.0, 0.0, t / rn], [-1.0 / rm, 0.0, 0.0]])
-    return w_ie, dw_ie_dlat, w_en, dw_en_dlat, dw_en_dh, dw_en_dv
-
-
-def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArray, NDArray]:
-    """Continuous-time F (n, n) and noise input G (n, 6) at ``lin``.
-
-    G maps white gyro noise (3, rad/s) and accelerometer noise (3, m/s^2), measured minus true,
-    into the state derivatives.
-    """
-    lat, h, v = lin.lat, lin.h, np.asarray(lin.v_n, dtype=float)
-    m, n = earth.principal_radii(lat)
-    dm, dn = earth.principal_radii_derivative(lat)
-    rm, rn = m + h, n + h
-    c, s = np.cos(lat), np.sin(lat)
-    w_ie, dw_ie_dlat, w_en, dw_en_dlat, dw_en_dh, dw_en_dv = _rate_derivatives(lat, h, v)
-    dg_dlat, dg_dh = earth.normal_gravity_derivative(lat, h)
-    c_nb = euler2mat(lin.euler)
-    dc = euler2mat_derivatives(lin.euler)
-    e_mat = body_rate_to_euler_rate(lin.euler)
-    de = body_rate_to_euler_rate_derivatives(lin.euler)
-    w_in = w_ie + w_en
-    w_nb = lin.w_ib_b - c_nb.T @ w_in
-
-    f = np.zeros((L.size, L.size))
-    # position rows
-    f[_LON, _LAT] = v[2] * (rn * s - dn * c) / (rn * c) ** 2
-    f[_LON, _H] = -v[2] / (rn**2 * c)
-    f[_LON, L.pos("velocity", "east")] = 1.0 / (rn * c)
-    f[_LAT, _LAT] = -v[0] * dm / rm**2
-    f[_LAT, _H] = -v[0] / rm**2
-    f[_LAT, L.pos("velocity", "north")] = 1.0 / rm
-    f[_H, L.pos("velocity", "up")] = 1.0
-    # velocity rows: d/dv of -(2 W_ie + w_en) x v = -[(2 W_ie + w_en) x] + [v x] dw_en/dv
-    vx = skew(v)
-    f[_VEL, _VEL] = -skew(2.0 * w_ie + w_en) + vx @ dw_en_dv
-    f[_VEL, _LAT] = vx @ (2.0 * dw_ie_dlat + dw_en_dlat) + np.array([0.0, -dg_dlat, 0.0])
-    f[_VEL, _H] = vx @ dw_en_dh + np.array([0.0, -dg_dh, 0.0])
-    f[_VEL, _ATT] = np.einsum("kij,j->ik", dc, lin.f_b)
-    # attitude rows
-    dct_w_in = np.einsum("kaj,a->kj", dc, w_in)  # row k: (dC/d alpha_k)^T w_in
-    f[_ATT, _ATT] = np.einsum("kij,j->ik", de, w_nb) - e_mat @ dct_w_in.T
-    ect = e_mat @ c_nb.T
-    f[_ATT, _VEL] = -ect @ dw_en_dv
-    f[_ATT, _LAT] = -ect @ (dw_ie_dlat + dw_en_dlat)
-    f[_ATT, _H] = -ect @ dw_en_dh
-    # instrument errors enter through the sensor errors (10)-(15)
-    jw = sensor_error_jacobian(lin.w_ib_b)
-    ja = sensor_error_jacobian(lin.f_b)
-    gyro = {"gyro_bias": jw[:, 0:3], "gyro_scale": jw[:, 3:6], "gyro_misalignment": jw[:, 6:12]}
-    accel = {"accel_bias": ja[:, 0:3], "accel_scale": ja[:, 3:6], "accel_misalignment": ja[:, 6:12]}
-    for name, jac in gyro.items():
-        f[_ATT, L.index[name]] = e_mat @ jac
-    for name, jac in accel.items():
-        f[_VEL, L.index[name]] = c_nb @ jac
-    g = np.zeros((L.size, 6))
-    g[_ATT, 0:3] = e_mat
-    g[_VEL, 3:6] = c_nb
-    keep = keep_index(layout.blocks)
-    return f[np.ix_(keep, keep)], g[keep]
 
 
 @functools.cache
@@ -169,30 +83,17 @@ def keep_index(blocks: tuple[str, ...]) -> NDArray:
     return np.r_[tuple(np.arange(L.index[b].start, L.index[b].stop) for b in blocks)]
 
 
-def discretise(f: NDArray, g: NDArray, qc: NDArray, dt: float) -> tuple[NDArray, NDArray]:
-    """Transition matrix to second order, ``Phi = I + F dt + (F dt)^2 / 2``, and the process
-    noise ``Qd = (Phi G Qc G^T Phi^T + G Qc G^T) dt / 2`` (trapezoidal).
-
-    Parameters
-    ----------
-    f : (n, n); g : (n, p); qc : (p, p) noise spectral density; dt : s
-    """
-    fdt = f * dt
-    phi = np.eye(f.shape[0]) + fdt + 0.5 * fdt @ fdt
-    gq = g @ qc @ g.T
-    q = 0.5 * (phi @ gq @ phi.T + gq) * dt
-    return phi, 0.5 * (q + q.T)
-
-
-# --- compiled F for the filter loop --------------------------------------------------------
-# The same Jacobian as system_matrix, written out in scalars for numba; system_matrix (checked
-# against finite differences) is its reference in tests/test_error_model.py.
+# --- F, compiled: the one source of the model ----------------------------------------------
+# Written out in scalars for numba. tests/test_error_model.py checks it against finite
+# differences of the navigation equations and against the numpy oracle in
+# tests/reference_filter.py (the same Jacobian in matrix form).
 
 _V0, _A0 = L.index["velocity"].start, L.index["attitude"].start
 _GB, _AB = L.index["gyro_bias"].start, L.index["accel_bias"].start
 _GS, _AS = L.index["gyro_scale"].start, L.index["accel_scale"].start
 _GM, _AM = L.index["gyro_misalignment"].start, L.index["accel_misalignment"].start
 _WGS_A, _WGS_E2, _W_IE = earth.A, earth.E2, earth.RATE
+_N_ALL = L.size
 _gravity_derivative = numba.njit(cache=True)(earth.normal_gravity_derivative)
 
 
@@ -226,20 +127,33 @@ def _euler_blocks(psi, th, ga, c, dc, e, de):
 
 
 @numba.njit(cache=True)
+def _sensor_error_jacobian_into(u, j):
+    """Eqs. (10)-(15) at output ``u`` (3,) into ``j`` (3, 12), zero on entry (columns as
+    :func:`sensor_error_jacobian`)."""
+    x, y, z = u[0], u[1], u[2]
+    for k in range(3):
+        j[k, k] = 1.0
+        j[k, 3 + k] = -u[k]
+    j[0, 6], j[0, 7] = -z, y  # m_XY, m_XZ
+    j[1, 8], j[1, 9] = z, -x  # m_YX, m_YZ
+    j[2, 10], j[2, 11] = -y, x  # m_ZX, m_ZY
+
+
+@numba.njit(cache=True)
 def _sensor_block(f, rows, col_bias, col_scale, col_mis, mat, u):
-    """F columns of one triad's errors: ``mat @ d(sensor error)/d(errors)`` at output ``u``."""
-    for i in range(3):
+    """F columns of one triad's errors: ``mat @ d(sensor error)/d(errors)`` at output ``u``.
+
+    Only the non-zero terms of the product are summed (each column of the Jacobian has one
+    non-zero row), so each entry is a single product, as the sparse Jacobian gives it.
+    """
+    j = np.zeros((3, 12))
+    _sensor_error_jacobian_into(u, j)
+    for c in range(12):
+        col = col_bias + c if c < 3 else (col_scale + c - 3 if c < 6 else col_mis + c - 6)
         for k in range(3):
-            f[rows + i, col_bias + k] = mat[i, k]
-            f[rows + i, col_scale + k] = -mat[i, k] * u[k]
-        x, y, z = u[0], u[1], u[2]
-        # columns xy, xz (row X), yx, yz (row Y), zx, zy (row Z) of eqs. (10)-(15)
-        f[rows + i, col_mis + 0] = -mat[i, 0] * z
-        f[rows + i, col_mis + 1] = mat[i, 0] * y
-        f[rows + i, col_mis + 2] = mat[i, 1] * z
-        f[rows + i, col_mis + 3] = -mat[i, 1] * x
-        f[rows + i, col_mis + 4] = -mat[i, 2] * y
-        f[rows + i, col_mis + 5] = mat[i, 2] * x
+            if j[k, c] != 0.0:
+                for i in range(3):
+                    f[rows + i, col] = mat[i, k] * j[k, c]
 
 
 @numba.njit(cache=True)
@@ -324,8 +238,12 @@ def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
             g[_V0 + i, 3 + j] = cnb[i, j]
 
 
-def system_matrix_fast(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArray, NDArray]:
-    """:func:`system_matrix` through the compiled kernel (same values, ~50x faster)."""
+def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArray, NDArray]:
+    """Continuous-time F (n, n) and noise input G (n, 6) at ``lin``.
+
+    G maps white gyro noise (3, rad/s) and accelerometer noise (3, m/s^2), measured minus true,
+    into the state derivatives.
+    """
     f, g = np.empty((L.size, L.size)), np.empty((L.size, 6))
     _system_matrix_kernel(
         float(lin.lat),
@@ -339,3 +257,99 @@ def system_matrix_fast(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[
     )
     keep = keep_index(layout.blocks)
     return f[np.ix_(keep, keep)], g[keep]
+
+
+#: the former name of :func:`system_matrix` (the numpy copy it was faster than is gone)
+system_matrix_fast = system_matrix
+
+
+@numba.njit(cache=True)
+def _system_matrices_kernel(lat, h, v, euler, w_ib, f_b, keep, out):
+    f_full, g_full = np.empty((_N_ALL, _N_ALL)), np.empty((_N_ALL, 6))
+    n = len(keep)
+    for s in range(lat.shape[0]):
+        _system_matrix_kernel(lat[s], h[s], v[s], euler[s], w_ib[s], f_b[s], f_full, g_full)
+        for i in range(n):
+            for j in range(n):
+                out[s, i, j] = f_full[keep[i], keep[j]]
+
+
+def system_matrices(
+    lat: NDArray,
+    h: NDArray,
+    v_n: NDArray,
+    euler: NDArray,
+    w_ib_b: NDArray,
+    f_b: NDArray,
+    layout: Layout,
+) -> NDArray:
+    """F of :func:`system_matrix` at S linearisation points at once, (S, n, n).
+
+    Parameters
+    ----------
+    lat : (S,) rad; h : (S,) m; v_n : (S, 3) m/s on (N, H, E); euler : (S, 3) rad
+    w_ib_b : (S, 3) rad/s and f_b : (S, 3) m/s^2, body axes
+    layout : the state layout to restrict to
+    """
+    lat = np.ascontiguousarray(lat, dtype=float)
+    keep = keep_index(layout.blocks).astype(np.int64)
+    out = np.empty((lat.shape[0], len(keep), len(keep)))
+    args = (h, v_n, euler, w_ib_b, f_b)
+    _system_matrices_kernel(lat, *(np.ascontiguousarray(a, dtype=float) for a in args), keep, out)
+    return out
+
+
+# --- the transition matrix and the process noise, compiled ---------------------------------
+
+
+@numba.njit(cache=True)
+def transition(fdt, n_rows):
+    """``Phi = I + F dt + (F dt)^2 / 2`` (n, n) from ``fdt`` = F dt whose rows from ``n_rows``
+    on are zero (the instrument errors are constants, eq. 19): only the first ``n_rows`` rows
+    need products, ``Phi = [[A, B], [0, I]]``."""
+    n = fdt.shape[0]
+    nav = fdt[:n_rows]
+    phi = np.eye(n)
+    phi[:n_rows] += nav + 0.5 * (np.ascontiguousarray(nav[:, :n_rows]) @ nav)
+    return phi
+
+
+@numba.njit(cache=True)
+def process_noise(a, gq, dt):
+    """Trapezoidal ``Qd = (A Gq A^T + Gq) dt / 2`` over a step of ``dt`` s, with ``Gq`` =
+    G Qc G^T and A the transition over the rows G drives (p, p)."""
+    return 0.5 * (a @ gq @ a.T + gq) * dt
+
+
+@numba.njit(cache=True)
+def _transitions_kernel(f, dt, n_rows, out):
+    for s in range(f.shape[0]):
+        out[s] = transition(f[s] * dt[s], n_rows)
+
+
+def transition_matrices(f: NDArray, dt: NDArray, layout: Layout) -> NDArray:
+    """The filter's ``Phi`` (:func:`transition`) for every step, (S, n, n).
+
+    Parameters
+    ----------
+    f : (S, n, n) from :func:`system_matrices`; dt : (S,) s; layout : to find the navigation rows
+    """
+    f = np.ascontiguousarray(f, dtype=float)
+    out = np.empty(f.shape)
+    _transitions_kernel(f, np.ascontiguousarray(dt, dtype=float), layout.navigation.stop, out)
+    return out
+
+
+def discretise(f: NDArray, g: NDArray, qc: NDArray, dt: float) -> tuple[NDArray, NDArray]:
+    """Transition matrix to second order, ``Phi = I + F dt + (F dt)^2 / 2``, and the process
+    noise ``Qd = (Phi G Qc G^T Phi^T + G Qc G^T) dt / 2`` (trapezoidal), for any F.
+
+    Parameters
+    ----------
+    f : (n, n); g : (n, p); qc : (p, p) noise spectral density; dt : s
+    """
+    f = np.ascontiguousarray(f, dtype=float)
+    phi = transition(f * dt, f.shape[0])
+    gq = np.ascontiguousarray(g @ qc @ g.T)
+    q = process_noise(phi, gq, float(dt))
+    return phi, 0.5 * (q + q.T)

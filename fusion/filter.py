@@ -24,25 +24,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import earth
+from fusion import earth, filter_kernel, measurements
 from fusion.alignment import Alignment, align, stationary_end
-from fusion.error_model import Linearisation, discretise, system_matrix_fast
-from fusion.kalman import correct, nis, predict
+from fusion.filter_kernel import Records
+from fusion.measurements import MEASUREMENTS, gnss_position, gnss_velocity
+from fusion.measurements.point import point
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
-from fusion.rotation import euler2mat, euler2mat_derivatives, mat2euler, wrap_2pi, wrap_pi
+from fusion.rotation import euler2mat, mat2euler, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
-from ingest.imu import Profile, error_matrix
+from ingest.imu import Profile
 from ingest.streams import Streams
 
-MEASUREMENTS = [
-    "position/north",
-    "position/up",
-    "position/east",
-    "velocity/north",
-    "velocity/up",
-    "velocity/east",
-]
 #: the aircraft counts as airborne this high above its starting height (for the default outage)
 AIRBORNE_HEIGHT_M = 100.0
 #: velocity uncertainty after a stationary alignment, m/s
@@ -336,29 +329,18 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
 
 
 def _measurement(ins: NavState, w_ib: NDArray, lever: NDArray, layout: Layout):
-    """Predicted antenna position (lat, lon, h), velocity, and H (6, n) for z = INS - GNSS.
-
-    ``w_ib`` is the step's mean corrected body rate (rad/s); it matters only with a lever arm.
-    """
-    m, n = earth.principal_radii(ins.lat)
-    rm, rn_c = m + ins.h, (n + ins.h) * np.cos(ins.lat)
+    """Predicted antenna position (lat, lon, h), velocity, H (6, n) for z = INS - GNSS, and
+    the metres per radian of latitude and longitude, from the compiled models of
+    :mod:`fusion.measurements` (``tests/test_observability.py`` compares its batched H with
+    this; new code calls the models directly)."""
+    pt = point(ins.lat, ins.lon, ins.h, ins.v_n, mat2euler(ins.c_nb), w_ib, lever, layout)
+    pt = pt._replace(c_nb=np.array(ins.c_nb, dtype=float))
     h = np.zeros((6, layout.size))
-    h[0, layout.pos("position", "lat")] = rm
-    h[1, layout.pos("position", "h")] = 1.0
-    h[2, layout.pos("position", "lon")] = rn_c
-    h[3:6, layout.index["velocity"]] = np.eye(3)
-    if not np.any(lever):
-        return (ins.lat, ins.lon, ins.h), ins.v_n, h, rm, rn_c
-    w_in = earth.earth_rate_n(ins.lat) + earth.transport_rate_n(ins.lat, ins.h, ins.v_n)
-    w_nb = w_ib - ins.c_nb.T @ w_in
-    arm_rate = np.cross(w_nb, lever)
-    d_n = ins.c_nb @ lever
-    pos = (ins.lat + d_n[0] / rm, ins.lon + d_n[2] / rn_c, ins.h + d_n[1])
-    dc = euler2mat_derivatives(mat2euler(ins.c_nb))
-    att = layout.index["attitude"]
-    h[0:3, att] = np.einsum("kij,j->ik", dc, lever)
-    h[3:6, att] = np.einsum("kij,j->ik", dc, arm_rate)
-    return pos, ins.v_n + ins.c_nb @ arm_rate, h, rm, rn_c
+    gnss_position.jacobian(pt, h[0:3])
+    gnss_velocity.jacobian(pt, h[3:6])
+    pos = gnss_position.predict(pt)
+    rm, rn_c = gnss_position.metres(pt)
+    return tuple(pos), gnss_velocity.predict(pt), h, rm, rn_c
 
 
 #: filter epochs per call of the compiled loop (the progress bar advances between calls)
@@ -366,50 +348,8 @@ KERNEL_CHUNK = 500
 
 
 @dataclass
-class _Records:
-    """What the loops record at every filter step s (S steps, n states).
-
-    x, sigma : (S, n); cov : (S, n, n) posterior; innov, innov_sigma : (S, 6), NaN without a
-    fix; nis : (S,); w, f : (S, 3) the step's mean corrected rate and specific force; lin, est :
-    (S, 9) [lat, lon, h, v_n, euler] of the SINS before feedback and of the output; phi,
-    prior : (S, n, n) when the transitions are kept, else (0, n, n)
-    """
-
-    x: NDArray
-    sigma: NDArray
-    cov: NDArray
-    innov: NDArray
-    innov_sigma: NDArray
-    nis: NDArray
-    w: NDArray
-    f: NDArray
-    lin: NDArray
-    est: NDArray
-    phi: NDArray
-    prior: NDArray
-
-    @classmethod
-    def empty(cls, s_len: int, n: int, keep_transition: bool) -> _Records:
-        s_phi = s_len if keep_transition else 0
-        return cls(
-            np.zeros((s_len, n)),
-            np.zeros((s_len, n)),
-            np.zeros((s_len, n, n)),
-            np.full((s_len, 6), np.nan),
-            np.full((s_len, 6), np.nan),
-            np.full(s_len, np.nan),
-            np.empty((s_len, 3)),
-            np.empty((s_len, 3)),
-            np.empty((s_len, 9)),
-            np.empty((s_len, 9)),
-            np.empty((s_phi, n, n)),
-            np.empty((s_phi, n, n)),
-        )
-
-
-@dataclass
-class _Setup:
-    """Everything both loops need, computed once: the epochs (GNSS indices ``epochs``, IMU
+class Setup:
+    """Everything a filter loop needs, computed once: the epochs (GNSS indices ``epochs``, IMU
     index of each epoch's end ``k_end`` and start ``k_start``, length ``dt`` s), which use a
     fix (``gnss_used`` (G,) per fix: False inside an outage), and the noise models."""
 
@@ -425,7 +365,7 @@ class _Setup:
     p0: NDArray  # the initial covariance with the tuning's factor
 
 
-def _setup(streams: Streams, profile: Profile, config: FilterConfig) -> _Setup:
+def setup(streams: Streams, profile: Profile, config: FilterConfig) -> Setup:
     q_f, r_f, p0_f = config.factors()
     imu, tr, g = streams.imu, streams.truth, streams.gnss
     init = initialise(streams, profile, config)
@@ -438,7 +378,7 @@ def _setup(streams: Streams, profile: Profile, config: FilterConfig) -> _Setup:
     for a, b in config.outages:
         in_outage |= (g.t >= a) & (g.t < b)
     qc, q_states = _process_noise(profile, config.layout, q_f)
-    return _Setup(
+    return Setup(
         init,
         epochs,
         k_start,
@@ -457,9 +397,8 @@ def run_filter(
     profile: Profile,
     config: FilterConfig,
     progress=None,
-    engine: str = "compiled",
 ) -> RunResult:
-    """Replay the streams through the SINS and the Kalman filter.
+    """Replay the streams through the SINS and the Kalman filter (:mod:`fusion.filter_kernel`).
 
     Parameters
     ----------
@@ -467,20 +406,18 @@ def run_filter(
     profile : the filter's model of the sensors (normally the generating profile)
     config : filter variant, tuning, outages
     progress : optional callable ``advance(n)`` for a progress bar over filter steps
-    engine : "compiled" (:mod:`fusion.filter_kernel`) or "numpy" (the reference loop below;
-        the same steps in numpy, ~20x slower)
     """
+    su = setup(streams, profile, config)
+    rec = Records.empty(len(su.epochs), config.layout.size, config.keep_transition)
+    _loop(streams, profile, config, su, rec, progress)
+    return assemble(streams, config, su, rec)
+
+
+def assemble(streams: Streams, config: FilterConfig, su: Setup, rec: Records) -> RunResult:
+    """The run's result from what a filter loop recorded (``rec``) over the epochs of ``su``."""
     layout = config.layout
     tr, g = streams.truth, streams.gnss
-    su = _setup(streams, profile, config)
     s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
-    rec = _Records.empty(s_len, n_st, config.keep_transition)
-    if engine == "compiled":
-        _loop_compiled(streams, profile, config, su, rec, progress)
-    elif engine == "numpy":
-        _loop_numpy(streams, profile, config, su, rec, progress)
-    else:
-        raise ValueError(f"unknown engine {engine!r}: use 'compiled' or 'numpy'")
     ks = su.k_end
     t = tr.t[ks]
     lin = NavSeries(
@@ -556,120 +493,21 @@ def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
     )
 
 
-def _loop_compiled(streams, profile, config, su: _Setup, rec: _Records, progress) -> None:
-    from fusion.filter_kernel import KernelState, run_epochs
-
-    imu, g, baro = streams.imu, streams.gnss, streams.baro
+def _loop(streams, profile, config, su: Setup, rec: Records, progress) -> None:
+    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress."""
+    imu = streams.imu
     sins = Strapdown(su.init.state)
     if len(su.epochs):
         k0 = su.init.k0
         sins.prime(imu.dtheta[k0], imu.dvel[k0])
-    ks = KernelState.start(config.layout, sins, su.p0)
-    j = su.epochs
-    fix_pos = np.stack([g.lat[j], g.lon[j], g.h[j]], -1)
-    fix_sigma = np.concatenate([g.sigma_pos[j], g.sigma_vel[j]], -1)
-    baro_h = baro.h[j] if config.baro else np.zeros(len(j))
-    baro_sigma = baro.sigma[j] if config.baro else np.zeros(len(j))
-    lever = np.asarray(profile.lever_arm_b, float)
-    for s0 in range(0, len(j), KERNEL_CHUNK):
-        s1 = min(s0 + KERNEL_CHUNK, len(j))
-        run_epochs(
-            ks.pos, ks.vel, ks.c_nb, ks.prev, ks.x, ks.p, ks.acc, ks.keep, ks.where, s0, s1,
-            imu.dtheta, imu.dvel, imu.dt, su.k_start, su.k_end, su.dt, su.gnss_used[j],
-            fix_pos, g.v_n[j], fix_sigma, baro_h, baro_sigma, config.baro, lever,
-            su.qc, su.q_states, su.r_factor, config.open_loop,
-            rec.x, rec.sigma, rec.cov, rec.innov, rec.innov_sigma, rec.nis, rec.w, rec.f,
-            rec.lin, rec.est, rec.phi, rec.prior,
-        )  # fmt: skip
+    nav, fs = filter_kernel.start(config.layout, sins, su.p0)
+    ctx = measurements.EpochContext(streams, su.epochs, su.gnss_used[su.epochs], config)
+    aid = measurements.aiding(ctx, config.layout, su.r_factor, profile.lever_arm_b)
+    imu_t = filter_kernel.Imu(imu.dtheta, imu.dvel, imu.dt)
+    epochs = filter_kernel.Epochs(su.k_start, su.k_end, su.dt)
+    noise = filter_kernel.Noise(su.qc, su.q_states)
+    for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
+        s1 = min(s0 + KERNEL_CHUNK, len(su.epochs))
+        filter_kernel.run_epochs(nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop)
         if progress is not None:
             progress(s1 - s0)
-
-
-def _loop_numpy(streams, profile, config, su: _Setup, rec: _Records, progress) -> None:
-    """The reference loop: the filter step by step in numpy (see the module docstring)."""
-    layout = config.layout
-    imu, g, baro = streams.imu, streams.gnss, streams.baro
-    sins = Strapdown(su.init.state)
-    x, p = np.zeros(layout.size), su.p0
-    n_st, n_nav = layout.size, layout.navigation.stop
-    acc = {name: np.zeros(len(BLOCKS[name].components)) for name in INSTRUMENT_33 + ("baro_bias",)}
-    for s_i, j in enumerate(su.epochs):
-        sl = slice(su.k_start[s_i], su.k_end[s_i])
-        dt_blk = imu.dt[sl]
-        e_g = error_matrix(acc["gyro_scale"], acc["gyro_misalignment"])
-        e_a = error_matrix(acc["accel_scale"], acc["accel_misalignment"])
-        dth = (imu.dtheta[sl] - acc["gyro_bias"] * dt_blk[:, None]) @ np.linalg.inv(
-            np.eye(3) + e_g
-        ).T
-        dvl = (imu.dvel[sl] - acc["accel_bias"] * dt_blk[:, None]) @ np.linalg.inv(
-            np.eye(3) + e_a
-        ).T
-        sins.run(dth, dvl, dt_blk)
-        ins = sins.state
-        dt = float(su.dt[s_i])
-        w_mean, f_mean = dth.sum(0) / dt, dvl.sum(0) / dt
-        lin = Linearisation(ins.lat, ins.h, ins.v_n, mat2euler(ins.c_nb), w_mean, f_mean)
-        f_mat, g_mat = system_matrix_fast(lin, layout)
-        phi, q = discretise(f_mat, g_mat, su.qc, dt)
-        q[np.diag_indices(n_st)] += su.q_states * dt
-        x, p = predict(x, p, phi, q)
-        rec.w[s_i], rec.f[s_i] = w_mean, f_mean
-        rec.lin[s_i] = np.r_[ins.lat, ins.lon, ins.h, ins.v_n, lin.euler]
-        if config.keep_transition:
-            rec.phi[s_i], rec.prior[s_i] = phi, p
-        if su.gnss_used[j]:
-            pos_a, vel_a, h_mat, rm, rn_c = _measurement(ins, w_mean, profile.lever_arm_b, layout)
-            z = np.empty(6)
-            z[0] = (pos_a[0] - g.lat[j]) * rm
-            z[1] = pos_a[2] - g.h[j]
-            z[2] = wrap_pi(pos_a[1] - g.lon[j]) * rn_c
-            z[3:6] = vel_a - g.v_n[j]
-            r = np.diag(np.concatenate([g.sigma_pos[j], g.sigma_vel[j]]) ** 2) * su.r_factor
-            x, p, nu, s_cov = correct(x, p, z, h_mat, r)
-            rec.innov[s_i], rec.innov_sigma[s_i] = nu, np.sqrt(np.diag(s_cov))
-            rec.nis[s_i] = nis(nu, s_cov)
-        if config.baro:
-            # baro = h + offset: z = h_INS - (baro - offset estimate) = dh - residual offset
-            h_b = np.zeros((1, n_st))
-            h_b[0, layout.pos("position", "h")] = 1.0
-            h_b[0, layout.pos("baro_bias", "h")] = -1.0
-            z_b = np.array([ins.h - (baro.h[j] - acc["baro_bias"][0])])
-            x, p, _, _ = correct(x, p, z_b, h_b, np.array([[baro.sigma[j] ** 2 * su.r_factor]]))
-        rec.x[s_i] = x
-        if config.open_loop:
-            out = _corrected(ins, x, layout)
-        else:
-            out = _feedback(sins, x, layout)
-            for name in layout.instrument_blocks:
-                acc[name] += x[layout.index[name]]
-            rec.x[s_i, n_nav:] = np.concatenate([acc[b] for b in layout.instrument_blocks])
-            x = np.zeros(n_st)
-        rec.est[s_i] = np.r_[out.lat, out.lon, out.h, out.v_n, mat2euler(out.c_nb)]
-        rec.sigma[s_i] = np.sqrt(np.diag(p))
-        rec.cov[s_i] = p
-        if progress is not None and s_i % 100 == 0:
-            progress(min(100, len(su.epochs) - s_i))
-
-
-def _fix_attitude(c_nb: NDArray, d_euler: NDArray) -> NDArray:
-    return euler2mat(mat2euler(c_nb) - d_euler)
-
-
-def _corrected(ins: NavState, x: NDArray, layout: Layout) -> NavState:
-    pos = layout.index["position"]
-    d = x[pos]
-    return NavState(
-        ins.lat - d[1],
-        ins.lon - d[0],
-        ins.h - d[2],
-        ins.v_n - x[layout.index["velocity"]],
-        _fix_attitude(ins.c_nb, x[layout.index["attitude"]]),
-    )
-
-
-def _feedback(sins: Strapdown, x: NDArray, layout: Layout) -> NavState:
-    d = x[layout.index["position"]]
-    # replacing C_nb (rather than multiplying by a correction) keeps it orthonormal
-    c_new = _fix_attitude(sins.state.c_nb, x[layout.index["attitude"]])
-    sins.correct(d[1], d[0], d[2], x[layout.index["velocity"]], c_new)
-    return sins.state

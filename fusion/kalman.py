@@ -1,39 +1,69 @@
-"""Kalman filter steps as pure functions (numpydoc shapes: n states, m measurements)."""
+"""Kalman filter steps, compiled: prediction through the second-order transition and the
+Joseph-form update (numpydoc shapes: n states, m measurements).
+
+Both work in place on the caller's x (n,) and P (n, n) and use the structure of this filter's
+model to skip products with known zeros; ``tests/reference_filter.py`` holds the textbook numpy
+forms they are tested against (through the whole filter, ``tests/test_filter_kernel.py``).
+"""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
-
-def predict(x: NDArray, p: NDArray, phi: NDArray, q: NDArray) -> tuple[NDArray, NDArray]:
-    """Propagate the state ``x`` (n,) and covariance ``p`` (n, n) with ``phi`` and ``q`` (n, n)."""
-    p = phi @ p @ phi.T + q
-    return phi @ x, 0.5 * (p + p.T)
+from fusion.error_model import process_noise, transition
 
 
-def correct(
-    x: NDArray, p: NDArray, z: NDArray, h: NDArray, r: NDArray
-) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Measurement update in Joseph form.
+@numba.njit(cache=True)
+def predict(x, p, fdt, gq, q_states, dt, n_nav) -> NDArray:
+    """x, P through ``Phi`` (:func:`fusion.error_model.transition`) and the trapezoidal Q
+    (:func:`fusion.error_model.process_noise`) plus the bias random walks, in place; returns Phi.
 
     Parameters
     ----------
-    x : (n,) prior state; p : (n, n) prior covariance
-    z : (m,) measurement; h : (m, n) measurement matrix; r : (m, m) measurement noise
-
-    Returns
-    -------
-    x, p : posterior; innovation : (m,) ``z - h x``; s : (m, m) innovation covariance
+    x : (n,); p : (n, n); fdt : (n, n) F dt; gq : (n_nav, n_nav) G Qc G^T over the navigation
+    rows; q_states : (n,) random-walk densities; dt : s; n_nav : navigation states (F's and G's
+    only non-zero rows, so Phi = [[A, B], [0, I]] and only its first n_nav rows need products)
     """
-    nu = z - h @ x
-    s = h @ p @ h.T + r
-    k = np.linalg.solve(s, h @ p).T
-    ikh = np.eye(len(x)) - k @ h
-    p = ikh @ p @ ikh.T + k @ r @ k.T
-    return x + k @ nu, 0.5 * (p + p.T), nu, s
+    n = len(x)
+    phi = transition(fdt, n_nav)
+    a = np.ascontiguousarray(phi[:n_nav, :n_nav])
+    q_nav = process_noise(a, gq, dt)
+    phi_nav = np.ascontiguousarray(phi[:n_nav])
+    x[:n_nav] = phi_nav @ x
+    tmp = p.copy()
+    tmp[:n_nav] = phi_nav @ p
+    p_new = tmp.copy()
+    p_new[:, :n_nav] = tmp @ phi_nav.T
+    p_new[:n_nav, :n_nav] += 0.5 * (q_nav + q_nav.T)
+    for i in range(n):
+        p_new[i, i] += q_states[i] * dt
+    p[:, :] = 0.5 * (p_new + p_new.T)
+    return phi
 
 
-def nis(innovation: NDArray, s: NDArray) -> float:
-    """Normalised innovation squared ``nu^T S^-1 nu``."""
-    return float(innovation @ np.linalg.solve(s, innovation))
+@numba.njit(cache=True)
+def update(x, p, z, h, r, cols, nu, s_sigma) -> float:
+    """Joseph-form update of x, P in place; returns the NIS ``nu^T S^-1 nu`` and writes the
+    innovation ``nu`` (m,) and the square root of S's diagonal ``s_sigma`` (m,).
+
+    H (m, n) is zero outside the columns ``cols`` (the GNSS rows see only navigation errors,
+    the baro row height and baro offset), so every product with H or K H runs over those
+    columns only: (I - K H) P (I - K H)^T = A - A[:, c] (K H[:, c])^T with A = P - K H[:, c]
+    P[c, :], the same matrix in a third of the operations.
+    """
+    hc = np.ascontiguousarray(h[:, cols])
+    pc = np.ascontiguousarray(p[cols, :])
+    hp = hc @ pc
+    s = np.ascontiguousarray(hp[:, cols]) @ hc.T + r
+    k = np.linalg.solve(s, hp).T
+    nu[:] = z - hc @ x[cols]
+    khc = k @ hc
+    a = p - khc @ pc
+    p_new = a - np.ascontiguousarray(a[:, cols]) @ khc.T + k @ r @ k.T
+    x += k @ nu
+    p[:, :] = 0.5 * (p_new + p_new.T)
+    for i in range(len(nu)):
+        s_sigma[i] = np.sqrt(s[i, i])
+    return nu @ np.linalg.solve(s, nu)

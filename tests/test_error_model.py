@@ -1,4 +1,5 @@
-"""The analytic error model against finite differences of the navigation equations."""
+"""The compiled error model (F, G, Phi, Qd) against finite differences of the navigation
+equations and against the numpy oracle of ``tests/reference_filter.py``."""
 
 import numpy as np
 import pytest
@@ -6,12 +7,20 @@ import pytest
 from fusion import earth
 from fusion.error_model import (
     Linearisation,
+    discretise,
+    keep_index,
     sensor_error_jacobian,
+    system_matrices,
     system_matrix,
-    system_matrix_fast,
+    transition_matrices,
 )
 from fusion.rotation import body_rate_to_euler_rate, euler2mat
-from fusion.states import LAYOUT_15, LAYOUT_33
+from fusion.states import LAYOUT_15, LAYOUT_33, LAYOUT_ALL, Layout
+from tests.reference_filter import (
+    discretise_reference,
+    sensor_error_jacobian_reference,
+    system_matrix_reference,
+)
 
 L = LAYOUT_33
 
@@ -103,20 +112,75 @@ def test_15_state_model_is_the_33_state_model_restricted() -> None:
     np.testing.assert_array_equal(f15, f33[np.ix_(keep, keep)])
 
 
-def test_compiled_kernel_equals_the_reference() -> None:
-    rng = np.random.default_rng(3)
-    for _ in range(50):
-        lat = rng.uniform(-1.5, 1.5)
-        lin = Linearisation(
-            lat,
+def _random_points(count: int, seed: int) -> list[Linearisation]:
+    rng = np.random.default_rng(seed)
+    return [
+        Linearisation(
+            rng.uniform(-1.5, 1.5),
             rng.uniform(-100, 12000),
             rng.normal(0, 150, 3),
             np.r_[rng.uniform(0, 6.28), rng.uniform(-1.2, 1.2), rng.uniform(-3, 3)],
             rng.normal(0, 0.1, 3),
             rng.normal(0, 3, 3) + [0, 9.8, 0],
         )
-        for layout in (LAYOUT_33, LAYOUT_15):
-            f_ref, g_ref = system_matrix(lin, layout)
-            f_fast, g_fast = system_matrix_fast(lin, layout)
-            np.testing.assert_allclose(f_fast, f_ref, rtol=1e-12, atol=1e-12 * np.abs(f_ref).max())
-            np.testing.assert_array_equal(g_fast, g_ref)
+        for _ in range(count)
+    ]
+
+
+BARO_33 = Layout(LAYOUT_33.blocks + ("baro_bias",))
+
+
+def test_compiled_f_equals_the_numpy_oracle() -> None:
+    for lin in _random_points(50, 3):
+        for layout in (LAYOUT_33, LAYOUT_15, BARO_33, LAYOUT_ALL):
+            f_ref, g_ref = system_matrix_reference(lin, layout)
+            f, g = system_matrix(lin, layout)
+            np.testing.assert_allclose(f, f_ref, rtol=1e-12, atol=1e-12 * np.abs(f_ref).max())
+            np.testing.assert_array_equal(g, g_ref)
+
+
+def test_compiled_sensor_error_jacobian_equals_the_oracle() -> None:
+    rng = np.random.default_rng(5)
+    for u in rng.normal(0, 3, (20, 3)):
+        np.testing.assert_array_equal(sensor_error_jacobian(u), sensor_error_jacobian_reference(u))
+
+
+@pytest.mark.parametrize("layout", [LAYOUT_33, LAYOUT_15, BARO_33], ids=["33", "15", "33+baro"])
+def test_batched_f_and_phi_are_the_compiled_single_step(layout: Layout) -> None:
+    """system_matrices / transition_matrices (for observability) are the filter's own F and
+    Phi at every point: equal to the per-step compiled F and to the oracle's Phi."""
+    pts = _random_points(12, 7)
+    stack = [np.array([getattr(p, k) for p in pts]) for k in ("lat", "h", "v_n", "euler")]
+    w = np.array([p.w_ib_b for p in pts])
+    f_b = np.array([p.f_b for p in pts])
+    f = system_matrices(*stack, w, f_b, layout)
+    dt = np.linspace(0.5, 2.0, len(pts))
+    phi = transition_matrices(f, dt, layout)
+    for k, lin in enumerate(pts):
+        np.testing.assert_array_equal(f[k], system_matrix(lin, layout)[0])
+        f_ref, g_ref = system_matrix_reference(lin, layout)
+        phi_ref, _ = discretise_reference(f_ref, g_ref, np.eye(6), dt[k])
+        np.testing.assert_allclose(phi[k], phi_ref, rtol=1e-12, atol=1e-13)
+
+
+def test_discretise_equals_the_oracle() -> None:
+    qc = np.diag([1e-12] * 3 + [1e-8] * 3)
+    for lin in _random_points(10, 11):
+        f, g = system_matrix_reference(lin, LAYOUT_33)
+        phi, q = discretise(f, g, qc, 1.0)
+        phi_ref, q_ref = discretise_reference(f, g, qc, 1.0)
+        np.testing.assert_allclose(phi, phi_ref, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(q, q_ref, rtol=1e-12, atol=1e-12 * np.abs(q_ref).max())
+        # and for an F with no zero rows (discretise is not only the filter's model)
+        dense = np.random.default_rng(1).normal(0, 0.1, (5, 5))
+        np.testing.assert_allclose(
+            discretise(dense, np.eye(5), np.eye(5), 0.5)[0],
+            discretise_reference(dense, np.eye(5), np.eye(5), 0.5)[0],
+            rtol=1e-14,
+            atol=1e-15,
+        )
+
+
+def test_keep_index_selects_the_layout_blocks_by_name() -> None:
+    keep = keep_index(LAYOUT_15.blocks)
+    assert [LAYOUT_ALL.names[i] for i in keep] == LAYOUT_15.names

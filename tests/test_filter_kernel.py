@@ -1,7 +1,10 @@
-"""The compiled filter loop against its numpy reference, for every filter variant.
+"""The compiled filter loop against its numpy oracle (``tests/reference_filter.py``), for every
+filter variant.
 
 Both loops take the same streams; every recorded series must agree to round-off (the two do
-the same arithmetic in a different order and through different BLAS calls).
+the same arithmetic in a different order and through different BLAS calls). The oracle writes
+every model piece again in textbook numpy form (F, H, Phi, Q, the Joseph update), so this also
+tests each compiled piece in the places the filter uses it.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import pytest
 from fusion.filter import FilterConfig, run_filter
 from ingest.imu import load_profile
 from ingest.pipeline import ingest
+from tests.reference_filter import run_filter_reference
 
 PROFILE = load_profile("navigation")
 #: the same filter model with a GNSS antenna 12 m ahead, 2 m up, 0.5 m right of the IMU
@@ -70,8 +74,8 @@ def _series(result) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_compiled_loop_matches_numpy_reference(streams, name):
     profile, config = VARIANTS[name]
-    ref = run_filter(streams, profile, config, engine="numpy")
-    fast = run_filter(streams, profile, config, engine="compiled")
+    ref = run_filter_reference(streams, profile, config)
+    fast = run_filter(streams, profile, config)
     a, b = _series(ref), _series(fast)
     assert a.keys() == b.keys()
     for key in a:
@@ -90,8 +94,3 @@ def test_progress_counts_every_epoch(streams):
     seen = []
     res = run_filter(streams, *VARIANTS["15 states"], progress=seen.append)
     assert sum(seen) == len(res.t)
-
-
-def test_unknown_engine_is_refused(streams):
-    with pytest.raises(ValueError, match="engine"):
-        run_filter(streams, PROFILE, FilterConfig(), engine="fortran")
