@@ -74,26 +74,16 @@ unobservable, :func:`common_rotation_basis`), so:
   That projection, ``null_projection``, is also the floor below which no amount of these
   measurements can bring the component's sigma (in prior units).
 
-Classes of the nine-motion study
---------------------------------
-For a unit vector c (a state, or one of the six total sensor errors, :func:`sensor_error_rows`)
-in scaled coordinates, both views give a sigma ratio r (posterior over prior sigma of c^T x)
-and a loading: the norm of c's projection on the *observed* directions, those whose own sigma
-is reduced to ``RATIO_COMBINATION`` or less. Then ``+`` when r < ``RATIO_WELL``, ``*`` when
-r < ``RATIO_WEAK``; a component whose sigma stays near its prior is ``v`` when its loading
-reaches ``COMBINATION_LOADING`` -- it belongs to an observed linear combination -- and ``-``
-otherwise.
-
-* Algebra (:func:`classify`): the information within the rank, ``J = I + V_r S_r^2 V_r^T``:
-  r = sqrt(c^T J^-1 c) is what a Kalman filter without process noise would reach; the observed
-  directions are the singular directions with s >= ``OBSERVED_SINGULAR``.
-* Filter (:func:`covariance_class`): the posterior P normalised by P0, ``P~ = D^-1 P D^-1``:
-  r = sqrt(c^T P~ c); the observed directions are the eigen-directions of P~ with an
-  eigenvalue <= ``RATIO_COMBINATION**2`` (Ham and Brown).
-
-The two differ where the filter's process noise (angle and velocity random walks) hides what
-the noise-free algebra sees, and where the filter's own discretised model differs from the
-nominal one.
+Classes
+-------
+The two notions of the nine-motion study, algebraic (from this module's :class:`Spectrum` of
+the motion) and estimability (from the filter's posterior), are in
+:mod:`fusion.observability_classes`. Here remain the sigma-ratio rule they share,
+:func:`symbol_of` (``+`` when the ratio r < ``RATIO_WELL``, ``*`` when r < ``RATIO_WEAK``;
+an unreduced quantity is ``v`` when its loading on the directions reduced to
+``RATIO_COMBINATION`` reaches ``COMBINATION_LOADING``, else ``-``), and :func:`classify`: the
+ratio a Kalman filter without process noise would reach from the same prior, r = sqrt(c^T
+(I + V_r S_r^2 V_r^T)^-1 c) within the rank, and the method's mu_i of a quantity.
 """
 
 from __future__ import annotations
@@ -101,7 +91,7 @@ from __future__ import annotations
 import contextlib
 import functools
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -987,81 +977,6 @@ def observability_series(
     return ObservabilitySeries.of(t, lattice, measures, time.perf_counter() - t0)
 
 
-# --- the filter's view (Ham and Brown) ----------------------------------------------------------
-
-
-@dataclass
-class CovarianceView:
-    """The posterior covariance normalised by the prior, at one step.
-
-    eigenvalues : (n,) ascending, of ``P~ = D^-1 P D^-1`` with D the prior sigmas (1: nothing
-    learnt; 0.01: sigma reduced tenfold along that direction); eigenvectors : (n, n) columns;
-    ratio : (n,) posterior / prior sigma per state; dominant : for each eigen-direction with an
-    eigenvalue below ``RATIO_WEAK**2``, the states that make up most of it (name, signed
-    loading), largest first
-    """
-
-    eigenvalues: NDArray
-    eigenvectors: NDArray
-    ratio: NDArray
-    dominant: list[list[tuple[str, float]]] = field(default_factory=list)
-
-
-#: a direction's dominant states are listed until they hold this share of it
-DOMINANT_SHARE = 0.9
-
-
-@single_threaded_blas()
-def covariance_view(p: NDArray, prior: NDArray, layout: Layout) -> CovarianceView:
-    """Eigen-directions of the posterior covariance normalised by the prior (Ham and Brown).
-
-    Parameters
-    ----------
-    p : (n, n) posterior covariance, state units; prior : (n,) prior sigmas or (n, n) P0
-    (only its diagonal is used, so that the directions are those of the states' own units);
-    layout : for the state names
-    """
-    d = np.sqrt(np.diag(prior)) if np.ndim(prior) == 2 else np.asarray(prior, dtype=float)
-    pn = p / np.outer(d, d)
-    pn = 0.5 * (pn + pn.T)
-    lam, vec = np.linalg.eigh(pn)
-    names = layout.names
-    dominant = []
-    for k in np.nonzero(lam < RATIO_WEAK**2)[0]:
-        order = np.argsort(-np.abs(vec[:, k]))
-        share = np.cumsum(vec[order, k] ** 2)
-        stop = int(np.searchsorted(share, DOMINANT_SHARE)) + 1
-        dominant.append([(names[i], float(vec[i, k])) for i in order[:stop]])
-    return CovarianceView(lam, vec, np.sqrt(np.clip(np.diag(pn), 0.0, None)), dominant)
-
-
-@single_threaded_blas()
-def covariance_class(p: NDArray, prior: NDArray, c: NDArray) -> tuple[str, float, float]:
-    """The filter's class of ``c^T x`` from the posterior P and the prior sigmas.
-
-    Parameters
-    ----------
-    p : (n, n) posterior, state units; prior : (n,) prior sigmas; c : (n,) the quantity in
-    state units (a row of the state or a sensor-error combination)
-
-    Returns
-    -------
-    symbol; sigma ratio ``sqrt(c^T P c / c^T P0 c)`` (P0 = diag(prior^2)); loading: the norm of
-    the quantity's projection (scaled units) on the eigen-directions of the normalised
-    covariance whose sigma is reduced to ``RATIO_COMBINATION`` or less (Ham and Brown)
-    """
-    d = np.asarray(prior, dtype=float)
-    cs = np.asarray(c, dtype=float) * d  # the quantity in scaled coordinates
-    cs = cs / np.linalg.norm(cs)
-    pn = p / np.outer(d, d)
-    pn = 0.5 * (pn + pn.T)
-    lam, vec = np.linalg.eigh(pn)
-    proj = vec.T @ cs
-    ratio = float(np.sqrt(np.sum(proj**2 * np.clip(lam, 0.0, None))))
-    loading = float(np.linalg.norm(proj[lam <= RATIO_COMBINATION**2]))
-    return symbol_of(ratio, loading), ratio, loading
-
-
 # --- quantities of the study --------------------------------------------------------------------
 
 
@@ -1217,3 +1132,75 @@ def fill(
     }
     result.timings["observability_s"] = time.perf_counter() - t0
     return series
+
+
+# --- the nine-motion study's models -------------------------------------------------------------
+
+
+def nominal_linearisation(traj, t: NDArray, used: NDArray, profile, layout: Layout) -> Linearised:
+    """The scaled model along the nominal motion at the steps ending at ``t`` (S,).
+
+    F at every step end and midpoint from the true motion and its exact sensor outputs, RK4
+    transitions; H at the step ends. Along the nominal motion exactly unobservable directions
+    stay at rounding level (~1e-14 of s_max) or RK4's (<= 1e-9), instead of being lifted by
+    sensor noise and discretisation as along the filter's own model.
+
+    Parameters
+    ----------
+    traj : an :class:`ingest.trajectory.Trajectory` (``at(t)`` with ``sensed()``); t : (S,) s,
+    the step ends; used : (S,) bool, a fix at the step; profile : the scales; layout : states
+    """
+    step = float(np.median(np.diff(t)))
+    nodes = np.r_[t[0] - step, np.repeat(t, 2)]
+    nodes[1::2] -= 0.5 * step
+    mo = traj.at(nodes)
+    f_b, w_b = mo.sensed()
+    f = system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
+    end = slice(2, None, 2)
+    lin = linearise(
+        t,
+        mo.lat[end],
+        mo.h[end],
+        mo.v_n[end],
+        mo.euler[end],
+        w_b[end],
+        f_b[end],
+        used,
+        profile,
+        layout,
+    )
+    lin.phi = rk4_transitions(f, step)
+    return lin
+
+
+def filter_model_linearisation(result, profile) -> Linearised:
+    """The model exactly as the filter used it: step-mean sensor outputs, second-order Phi."""
+    nav, sensed = result.lin_nav, result.sensed
+    return linearise(
+        result.t,
+        nav.lat,
+        nav.h,
+        nav.v_n,
+        nav.euler,
+        sensed["w_ib_b"],
+        sensed["f_b"],
+        gnss_used_per_step(result),
+        profile,
+        result.filt.layout,
+    )
+
+
+@single_threaded_blas()
+def common_rotation_residual(
+    lin: Linearised, euler_end: NDArray, m: NDArray | None = None
+) -> NDArray:
+    """|M q| / s_max for the orthonormalised common-rotation directions q (3,), scaled units:
+    how far a model lifts the rotation common to both triads (:func:`common_rotation_basis`)
+    out of the null space. ``m``: the window matrix of ``lin`` if already built."""
+    m = window_matrix(lin) if m is None else m
+    basis = common_rotation_basis(euler_end, lin.layout) / lin.sigma_x[:, None]
+    if not np.any(basis):
+        return np.zeros(3)
+    q, _ = np.linalg.qr(basis)
+    s_max = np.linalg.norm(m, 2)
+    return np.linalg.norm(m @ q, axis=0) / s_max

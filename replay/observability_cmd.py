@@ -56,8 +56,6 @@ from fusion import observability as ob
 from fusion import observability_classes as classes
 from fusion.filter import FilterConfig, run_filter
 from fusion.result import RunResult
-from fusion.rotation import wrap_pi
-from fusion.states import Layout
 from ingest.gnss import simulate_gnss
 from ingest.imu import Profile, load_profile
 from ingest.motions import EDGE_MARGIN_S, MOTIONS, motion
@@ -69,7 +67,7 @@ from replay.errors import InputError
 from replay.progress import Stages, console, table
 
 #: the IMU rate of the motion studies, Hz (the system's working rate)
-MOTION_RATE_HZ = 100.0
+MOTION_RATE_HZ = eb.IMU_RATE_HZ
 #: the study's default length of each motion, s
 STUDY_DURATION_S = 600.0
 #: the rotation common to both triads counts as exactly unobservable when |M q| stays below
@@ -120,54 +118,6 @@ def run_motion(streams: Streams, profile: Profile, states: int = 33) -> tuple[Ru
     return run_filter(streams, profile, config), p0
 
 
-def nominal_linearisation(
-    traj: Trajectory, t: NDArray, used: NDArray, profile: Profile, layout: Layout
-) -> ob.Linearised:
-    """The scaled model along the nominal motion at the steps ending at ``t`` (S,).
-
-    F at every step end and midpoint from the true motion and its exact sensor outputs, RK4
-    transitions; H at the step ends.
-    """
-    step = float(np.median(np.diff(t)))
-    nodes = np.r_[t[0] - step, np.repeat(t, 2)]
-    nodes[1::2] -= 0.5 * step
-    mo = traj.at(nodes)
-    f_b, w_b = mo.sensed()
-    f = ob.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
-    end = slice(2, None, 2)
-    lin = ob.linearise(
-        t,
-        mo.lat[end],
-        mo.h[end],
-        mo.v_n[end],
-        mo.euler[end],
-        w_b[end],
-        f_b[end],
-        used,
-        profile,
-        layout,
-    )
-    lin.phi = ob.rk4_transitions(f, step)
-    return lin
-
-
-def filter_model_linearisation(result: RunResult, profile: Profile) -> ob.Linearised:
-    """The model exactly as the filter used it: step-mean sensor outputs, second-order Phi."""
-    nav, sensed = result.lin_nav, result.sensed
-    return ob.linearise(
-        result.t,
-        nav.lat,
-        nav.h,
-        nav.v_n,
-        nav.euler,
-        sensed["w_ib_b"],
-        sensed["f_b"],
-        ob.gnss_used_per_step(result),
-        profile,
-        result.filt.layout,
-    )
-
-
 # --- the study of one motion --------------------------------------------------------------------
 
 
@@ -182,8 +132,8 @@ class MotionStudy:
     names : the quantities; cells : one per quantity, both classes; spectrum : the algebraic
     spectrum of the nominal M over the whole motion; common_rotation : |M q| / s_max for the
     three directions of a rotation common to both triads, along the nominal model and the
-    filter's own model;
-    covariance : the filter's normalised covariance at the end; seconds : wall time
+    filter's own model; navigation_frame : both classes of the total errors on geographic
+    axes; seconds : wall time
     """
 
     name: str
@@ -191,21 +141,9 @@ class MotionStudy:
     cells: list[Cell]
     spectrum: ob.Spectrum
     common_rotation: dict[str, NDArray]
-    covariance: ob.CovarianceView
     navigation_frame: list[Cell] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
-
-
-def common_rotation_residual(lin: ob.Linearised, euler_end: NDArray, m: NDArray | None = None):
-    """|M q| / s_max for the orthonormalised common-rotation directions q (3,), scaled units."""
-    m = ob.window_matrix(lin) if m is None else m
-    basis = ob.common_rotation_basis(euler_end, lin.layout) / lin.sigma_x[:, None]
-    if not np.any(basis):
-        return np.zeros(3)
-    q, _ = np.linalg.qr(basis)
-    s_max = np.linalg.norm(m, 2)
-    return np.linalg.norm(m @ q, axis=0) / s_max
 
 
 @ob.single_threaded_blas()
@@ -224,7 +162,7 @@ def study_motion(
     t2 = time.perf_counter()
     layout = result.filt.layout
     used = ob.gnss_used_per_step(result)
-    lin = nominal_linearisation(traj, result.t, used, profile, layout)
+    lin = ob.nominal_linearisation(traj, result.t, used, profile, layout)
     m = ob.window_matrix(lin)
     f_b, w_b = traj.at(result.t).sensed()
     names, rows = ob.quantity_rows(w_b.mean(0), f_b.mean(0), layout)
@@ -235,16 +173,13 @@ def study_motion(
     nav_rows = ob.navigation_frame_rows(euler_end, w_b.mean(0), f_b.mean(0), layout)
     nav_cells = classes.verdicts(m, lin.sigma_x, p_end, prior, nav_rows, layout)[1]
     common = {
-        "nominal": common_rotation_residual(lin, euler_end, m),
-        "filter": common_rotation_residual(
-            filter_model_linearisation(result, profile), result.lin_nav.euler[-1]
+        "nominal": ob.common_rotation_residual(lin, euler_end, m),
+        "filter": ob.common_rotation_residual(
+            ob.filter_model_linearisation(result, profile), result.lin_nav.euler[-1]
         ),
     }
-    view = ob.covariance_view(p_end, prior, layout)
     tim["analysis_s"] = time.perf_counter() - t2
-    return MotionStudy(
-        name, names, cells, spec, common, view, nav_cells, time.perf_counter() - t0, tim
-    )
+    return MotionStudy(name, names, cells, spec, common, nav_cells, time.perf_counter() - t0, tim)
 
 
 def study(
@@ -549,96 +484,8 @@ def cmd_observability(args) -> int:
 SENSITIVITY_HEADINGS_DEG = (0.0, 45.0, 90.0)
 #: the stand rotations of the sensitivity study
 SENSITIVITY_ROTATIONS = ("psi_rotation", "theta_rotation", "gamma_rotation")
-#: step of the linear error propagation, s (RK4 with F at both ends and the middle)
-PROPAGATION_STEP_S = 1.0
 #: the bundled flight, for the sensitivity study's flight column
 BUNDLED_FLIGHT = Path(__file__).resolve().parents[1] / "il96.csv"
-
-
-#: lengths the ``--max-error`` option understands, m
-@dataclass
-class Response:
-    """Radial error histories of each instrument error alone at its 1-sigma, free inertial.
-
-    label : the condition; t : (K + 1,) s from the start; names : the P instrument errors;
-    sigma : (P,) their 1-sigma, SI; radial : (K + 1, P) m
-    """
-
-    label: str
-    t: NDArray
-    names: list[str]
-    sigma: NDArray
-    radial: NDArray
-
-    @property
-    def shares(self) -> NDArray:
-        return eb.error_shares(self.radial)
-
-    @property
-    def per_unit(self) -> NDArray:
-        return self.radial / self.sigma[None, :]
-
-
-def free_inertial_response(
-    traj: Trajectory,
-    t0: float,
-    duration_s: float,
-    profile: Profile,
-    label: str,
-    layout: Layout | None = None,
-    align_s: float = 0.0,
-) -> Response:
-    """Linear propagation of each instrument error alone along ``traj`` from ``t0`` (no GNSS),
-    at the profile's 1-sigma.
-
-    With ``align_s`` > 0 the unit starts from a stationary alignment over ``[t0, t0 +
-    align_s]`` made with the same error (levelling and gyrocompassing of
-    :func:`fusion.alignment.align`): its initial attitude error is the alignment's response to
-    the error, as when the unit really starts on the ground. Otherwise the start is exact.
-    """
-    from fusion.states import LAYOUT_33
-
-    layout = layout or LAYOUT_33
-    step = PROPAGATION_STEP_S
-    k = int(round(duration_s / step))
-    nodes = t0 + 0.5 * step * np.arange(2 * k + 1)
-    mo = traj.at(nodes)
-    f_b, w_b = mo.sensed()
-    f = ob.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
-    phi = ob.rk4_transitions(f, step)
-    sigma_all = ob.prior_sigma(profile, layout, float(mo.lat[0]), float(mo.h[0]))
-    names, x0 = eb.instrument_unit_states(layout, sigma_all)
-    if align_s > 0:
-        x0 = x0 + _alignment_response(traj, t0, align_s, layout, names, x0)
-    x = eb.propagate(phi, x0)
-    radial = eb.radial_error(x, mo.lat[::2], mo.h[::2], layout)
-    sigma = np.array([sigma_all[layout.names.index(n)] for n in names])
-    return Response(label, nodes[::2] - t0, names, sigma, radial)
-
-
-#: column of each instrument block in :func:`fusion.error_model.sensor_error_jacobian`
-_JACOBIAN_COLUMNS = {"bias": 0, "scale": 3, "misalignment": 6}
-
-
-def _alignment_response(
-    traj: Trajectory, t0: float, align_s: float, layout: Layout, names: list[str], x0: NDArray
-) -> NDArray:
-    """The attitude error an alignment over ``[t0, t0 + align_s]`` leaves for each column."""
-    from fusion.alignment import align
-    from fusion.states import BLOCKS
-
-    grid = t0 + np.arange(int(round(align_s * MOTION_RATE_HZ)) + 1) / MOTION_RATE_HZ
-    dtheta, dvel = traj.increments(grid)
-    al = align(dtheta, dvel, (grid[0], grid[-1]), 0.0, 0.0)
-    out = np.zeros_like(x0)
-    att = layout.index["attitude"]
-    for p, name in enumerate(names):
-        block, comp = name.split("/")
-        triad, kind = block.split("_", 1)
-        col = _JACOBIAN_COLUMNS[kind] + BLOCKS[block].components.index(comp)
-        jac = al.d_euler_d_gyro if triad == "gyro" else al.d_euler_d_accel
-        out[att, p] = jac[:, col] * x0[layout.index[block], p].sum()
-    return out
 
 
 def flight_trajectory(path: Path) -> Trajectory:
@@ -670,7 +517,7 @@ SENSITIVITY_ALIGNMENT_S = 25.0
 
 def sensitivity_conditions(
     duration_s: float, profile: Profile, flight: Path | None, flight_start: float | None
-) -> list[Response]:
+) -> list[eb.Response]:
     """The sensitivity study's conditions: stationary at each heading and the three stand
     rotations, each from an exact start and after a stationary alignment, and a window of the
     flight (exact start: an airborne unit cannot align)."""
@@ -683,7 +530,9 @@ def sensitivity_conditions(
         for name, params, label in stands:
             traj = motion_trajectory(name, duration_s, **params)
             out.append(
-                free_inertial_response(traj, 0.0, duration_s, profile, label + tag, align_s=align_s)
+                eb.free_inertial_response(
+                    traj, 0.0, duration_s, profile, label + tag, align_s=align_s
+                )
             )
     if flight is not None:
         traj = flight_trajectory(flight)
@@ -695,44 +544,22 @@ def sensitivity_conditions(
                 path=flight,
             )
         label = f"flight_{start:.0f}s"
-        out.append(free_inertial_response(traj, start, duration_s, profile, label))
+        out.append(eb.free_inertial_response(traj, start, duration_s, profile, label))
     return out
 
 
-def dominant_kind(resp: Response) -> str:
-    """The error kind with the largest share of the radial error."""
-    totals = eb.kind_totals(resp.names, resp.shares)
-    return max(totals, key=totals.get)
-
-
-def drift_dominates(responses: list[Response]) -> dict[str, bool]:
-    """The method's claim, per condition: gyro drift has the largest share of all kinds."""
-    return {r.label: dominant_kind(r) == "gyro_bias" for r in responses}
-
-
-def method_label(name: str) -> str:
-    """The method's short name of an instrument error: drx, ofy, mkwz, mkax, wxy, azy."""
-    block, comp = name.split("/")
-    return {
-        "gyro_bias": "dr",
-        "accel_bias": "of",
-        "gyro_scale": "mkw",
-        "accel_scale": "mka",
-        "gyro_misalignment": "w",
-        "accel_misalignment": "a",
-    }[block] + comp
-
-
-def _sensitivity_rows(responses: list[Response], short: bool = False) -> list[list[str]]:
+def _sensitivity_rows(responses: list[eb.Response], short: bool = False) -> list[list[str]]:
     names = responses[0].names
     rows = []
     for i, n in enumerate(names):
-        rows.append([method_label(n) if short else n] + [f"{r.shares[i]:.2f}" for r in responses])
+        rows.append(
+            [eb.method_label(n) if short else n] + [f"{r.shares[i]:.2f}" for r in responses]
+        )
     for kind, label in eb.ERROR_KINDS.items():
         totals = [f"{eb.kind_totals(r.names, r.shares)[kind]:.1f}" for r in responses]
         rows.append([f"all {label}" if short else f"all {kind}"] + totals)
     rows.append(["RSS end, m"] + [f"{np.sqrt(np.sum(r.radial[-1] ** 2)):.0f}" for r in responses])
-    rows.append(["dominant"] + [eb.ERROR_KINDS[dominant_kind(r)] for r in responses])
+    rows.append(["dominant"] + [eb.ERROR_KINDS[eb.dominant_kind(r)] for r in responses])
     return rows
 
 
@@ -767,10 +594,10 @@ def cmd_sensitivity(args) -> int:
             _sensitivity_rows(responses, short=True),
         )
     )
-    claim = drift_dominates(responses)
+    claim = eb.drift_dominates(responses)
     held = [k for k, v in claim.items() if v]
     others = [
-        f"{r.label}: {eb.ERROR_KINDS[dominant_kind(r)]}" for r in responses if not claim[r.label]
+        f"{r.label}: {eb.ERROR_KINDS[eb.dominant_kind(r)]}" for r in responses if not claim[r.label]
     ]
     console.print(
         f"method's claim 'gyro drift dominates for sensors of one accuracy class': holds in "
@@ -782,7 +609,7 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
-def _sensitivity_rrd(path: Path, responses: list[Response], rows, heads) -> None:
+def _sensitivity_rrd(path: Path, responses: list[eb.Response], rows, heads) -> None:
     import rerun as rr
 
     from recordings.rrd import new_stream
@@ -831,76 +658,6 @@ def motion_names(text: str) -> list[str]:
     return out
 
 
-@dataclass
-class Verification:
-    """Free-inertial SINS runs with the derived errors drawn at random, on one motion.
-
-    max_error : (R,) the largest horizontal error of each run over the autonomous time, m;
-    linear : (R,) the same from the linear model for the same draws, m
-    """
-
-    motion: str
-    max_error: NDArray
-    linear: NDArray
-
-
-def _draw(layout: Layout, sig_kind: dict[str, float], rng: np.random.Generator) -> NDArray:
-    x0 = np.zeros(layout.size)
-    for kind, sig in sig_kind.items():
-        x0[layout.index[kind]] = rng.normal(
-            0.0, sig, layout.index[kind].stop - layout.index[kind].start
-        )
-    return x0
-
-
-def verify(
-    traj: Trajectory, duration_s: float, sig_kind: dict[str, float], runs: int, seed: int, name: str
-) -> Verification:
-    """Inject draws of the derived errors into the ideal increments; SINS minus the error-free
-    SINS gives the horizontal error; the linear model predicts the same draw."""
-    from fusion import earth
-    from fusion.states import INSTRUMENT_33, LAYOUT_33
-    from fusion.strapdown import NavState, Strapdown
-    from ingest.imu import error_matrix
-
-    lay = LAYOUT_33
-    n_steps = int(round(duration_s * MOTION_RATE_HZ))
-    grid = np.arange(n_steps + 1) / MOTION_RATE_HZ
-    dtheta, dvel = traj.increments(grid)
-    dt = np.diff(grid)
-    true0 = traj.at(np.array([0.0]))
-    start = NavState.from_euler(
-        true0.lat[0], true0.lon[0], true0.h[0], true0.v_n[0], true0.euler[0]
-    )
-    nominal = Strapdown(start).run(dtheta, dvel, dt).pos
-    m, n = earth.principal_radii(nominal[:, 0])
-    # the linear model of the same draws
-    step = PROPAGATION_STEP_S
-    k = int(round(duration_s / step))
-    nodes = 0.5 * step * np.arange(2 * k + 1)
-    mo = traj.at(nodes)
-    f_b, w_b = mo.sensed()
-    phi = ob.rk4_transitions(
-        ob.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, lay), step
-    )
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 5]))
-    errs, lins = [], []
-    for _ in range(runs):
-        x0 = _draw(lay, sig_kind, rng)
-        e = {b: x0[lay.index[b]] for b in INSTRUMENT_33}
-        th = dtheta + dtheta @ error_matrix(e["gyro_scale"], e["gyro_misalignment"]).T
-        th += e["gyro_bias"] * dt[:, None]
-        dv = dvel + dvel @ error_matrix(e["accel_scale"], e["accel_misalignment"]).T
-        dv += e["accel_bias"] * dt[:, None]
-        pos = Strapdown(start).run(th, dv, dt).pos
-        d_n = (pos[:, 0] - nominal[:, 0]) * (m + nominal[:, 2])
-        d_e = wrap_pi(pos[:, 1] - nominal[:, 1]) * (n + nominal[:, 2]) * np.cos(nominal[:, 0])
-        errs.append(float(np.hypot(d_n, d_e).max()))
-        x = eb.propagate(phi, x0[:, None])
-        lins.append(float(eb.radial_error(x, mo.lat[::2], mo.h[::2], lay).max()))
-    return Verification(name, np.array(errs), np.array(lins))
-
-
 def cmd_requirements(args) -> int:
     from fusion.states import BLOCKS
 
@@ -918,7 +675,7 @@ def cmd_requirements(args) -> int:
         with stages.stage("linear propagation", len(names)) as advance:
             for name in names:
                 trajs[name] = motion_trajectory(name, duration)
-                resp = free_inertial_response(trajs[name], 0.0, duration, profile, name)
+                resp = eb.free_inertial_response(trajs[name], 0.0, duration, profile, name)
                 for kind, peak in eb.kind_peaks(resp.names, resp.per_unit).items():
                     if peak > peaks[kind]:
                         peaks[kind], worst[kind] = peak, name
@@ -927,7 +684,7 @@ def cmd_requirements(args) -> int:
         with stages.stage("SINS verification", len(names)) as advance:
             checks = []
             for name in names:
-                checks.append(verify(trajs[name], duration, sig, args.runs, args.seed, name))
+                checks.append(eb.verify(trajs[name], duration, sig, args.runs, args.seed, name))
                 advance()
     total = time.perf_counter() - t0
     prof_sig = profile.sigmas()

@@ -145,26 +145,6 @@ def test_closed_form_linear_combination():
     assert p.mu == np.inf and np.isfinite(c.mu)
 
 
-def test_covariance_class_of_a_combination():
-    # the filter's view of the same: P from the information I + M^T M
-    rows = np.stack([np.ones(50), np.arange(50.0), np.full(50, 10.0)], axis=1)
-    p_post = np.linalg.inv(np.eye(3) + rows.T @ rows)
-    sym_p, ratio_p, load_p = ob.covariance_class(p_post, np.ones(3), np.eye(3)[0])
-    sym_c, ratio_c, _ = ob.covariance_class(p_post, np.ones(3), np.eye(3)[2])
-    assert (sym_p, sym_c) == ("v", "+")
-    assert ratio_p > 0.99 and load_p == pytest.approx(1 / np.sqrt(101), rel=1e-3)
-    view = ob.covariance_view(p_post, np.ones(3), SMALL_LAYOUT)
-    tied = [d for d in view.dominant if d[0][0] == "a/z"]  # the direction of p + 10 c
-    assert tied and abs(dict(tied[0]).get("a/x", 0.0)) < 0.2
-
-
-class _SmallLayout:
-    names = ["a/x", "a/y", "a/z"]
-
-
-SMALL_LAYOUT = _SmallLayout()
-
-
 # --- along a run ----------------------------------------------------------------------------------
 
 
@@ -336,10 +316,10 @@ SENS_S = 2000.0
 
 
 @functools.cache
-def _stationary_response(aligned: bool) -> oc.Response:
+def _stationary_response(aligned: bool) -> eb.Response:
     traj = oc.motion_trajectory("stationary", SENS_S, heading_deg=0.0)
     align = oc.SENSITIVITY_ALIGNMENT_S if aligned else 0.0
-    return oc.free_inertial_response(traj, 0.0, SENS_S, PROFILE, "stat0", align_s=align)
+    return eb.free_inertial_response(traj, 0.0, SENS_S, PROFILE, "stat0", align_s=align)
 
 
 def test_sensitivity_shares_add_up():
@@ -354,12 +334,12 @@ def test_gyro_drift_dominates_only_on_an_aligned_stationary_unit():
     heading error the alignment leaves, the horizontal accelerometer errors by its tilt); from
     an exact start the accelerometer misalignments (20 arcsec ~ 95 ug of g) dominate."""
     aligned, exact = _stationary_response(True), _stationary_response(False)
-    assert oc.dominant_kind(aligned) == "gyro_bias"
+    assert eb.dominant_kind(aligned) == "gyro_bias"
     assert eb.kind_totals(aligned.names, aligned.shares)["gyro_bias"] > 80.0
     north = aligned.shares[aligned.names.index("gyro_bias/x")]  # heading 0: body x is north
     east = aligned.shares[aligned.names.index("gyro_bias/z")]
     assert north > 80.0 and east < 1.0
-    assert oc.dominant_kind(exact) == "accel_misalignment"
+    assert eb.dominant_kind(exact) == "accel_misalignment"
 
 
 def test_requirements_allocation_and_forward_check():
@@ -372,8 +352,8 @@ def test_requirements_allocation_and_forward_check():
     # the linear model and stays within the bound
     duration, bound = 600.0, 200.0
     traj = oc.motion_trajectory("stationary", duration)
-    resp = oc.free_inertial_response(traj, 0.0, duration, PROFILE, "stationary")
+    resp = eb.free_inertial_response(traj, 0.0, duration, PROFILE, "stationary")
     sig = eb.allocate(eb.kind_peaks(resp.names, resp.per_unit), bound)
-    check = oc.verify(traj, duration, sig, runs=3, seed=0, name="stationary")
+    check = eb.verify(traj, duration, sig, runs=3, seed=0, name="stationary")
     np.testing.assert_allclose(check.max_error, check.linear, rtol=0.02)
     assert np.all(check.max_error <= bound)

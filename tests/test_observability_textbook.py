@@ -264,7 +264,7 @@ def _motion_classes(name: str) -> dict[str, cl.AlgebraicClass]:
     (the study's model: fitted trajectory, exact sensor outputs, RK4; no filter needed)."""
     traj = oc.motion_trajectory(name, float(DURATION_S))
     t = np.arange(1.0, DURATION_S + 1.0)
-    lin = oc.nominal_linearisation(traj, t, np.ones(len(t), bool), PROFILE, LAYOUT_33)
+    lin = ob.nominal_linearisation(traj, t, np.ones(len(t), bool), PROFILE, LAYOUT_33)
     spec = cl.algebraic_spectrum(ob.window_matrix(lin))
     out = {}
     for q in ("accel_bias/y", "accel_scale/y"):
