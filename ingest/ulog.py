@@ -209,10 +209,14 @@ class _Topics:
             raise error
 
     def vec(self, topic: str, name: str, n: int = 3) -> NDArray:
-        return np.column_stack([self.data[topic][f"{name}[{i}]"].astype(float) for i in range(n)])
+        with np.errstate(invalid="ignore"):  # damage reads as NaN: checked where it matters
+            return np.column_stack(
+                [self.data[topic][f"{name}[{i}]"].astype(float) for i in range(n)]
+            )
 
     def col(self, topic: str, name: str) -> NDArray:
-        return np.asarray(self.data[topic][name], dtype=float)
+        with np.errstate(invalid="ignore"):
+            return np.asarray(self.data[topic][name], dtype=float)
 
     def stamp(self, topic: str) -> NDArray:
         """s on the log's clock: ``timestamp_sample`` where it is set (PX4 leaves it 0 when a
