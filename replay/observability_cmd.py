@@ -62,7 +62,7 @@ from ingest.motions import EDGE_MARGIN_S, MOTIONS, motion
 from ingest.pipeline import errors_metadata, synthesise
 from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.trajectory import Trajectory, fit_trajectory
-from replay.atomic import refuse_existing
+from replay.atomic import atomic_output, refuse_existing
 from replay.errors import InputError
 from replay.progress import Stages, console, table
 
@@ -234,7 +234,7 @@ def both_table(studies: list[MotionStudy]) -> list[list[str]]:
 def write_csv(path: Path, studies: list[MotionStudy]) -> None:
     """One row per quantity, then the nine motions in the method's order: the algebraic class
     (the method's definition), ``+ * v -``."""
-    with open(path, "w", newline="") as fh:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["quantity"] + [s.name for s in studies])
         w.writerows(class_table(studies, "algebraic"))
@@ -288,7 +288,7 @@ def detail_row(quantity: str, motion_name: str, c: Cell) -> list[str]:
 def write_details_csv(path: Path, studies: list[MotionStudy]) -> None:
     """Every number behind both classes and the partners of every ``v``, one row per quantity
     and motion (the geographic-axis errors eps_N .. da_E after the 30 quantities)."""
-    with open(path, "w", newline="") as fh:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(DETAIL_COLUMNS)
         for s in studies:
@@ -411,7 +411,6 @@ def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
     import rerun as rr
 
     from recordings.rrd import new_stream
-    from replay.atomic import atomic_output
 
     rec = new_stream("replay-observability", "observability-study")
     with atomic_output(path, force=force) as tmp:
@@ -613,7 +612,6 @@ def _sensitivity_rrd(path: Path, responses: list[eb.Response], rows, heads) -> N
     import rerun as rr
 
     from recordings.rrd import new_stream
-    from replay.atomic import atomic_output
 
     rec = new_stream("replay-sensitivity", "sensitivity-study")
     with atomic_output(path, force=True) as tmp:
