@@ -77,12 +77,6 @@ _MASKS = {
     "lon": ("longitude", "horizontal velocity"),
     "h": ("height", "vertical speed"),
 }
-#: dropped recorded channel -> the velocity group it takes with it
-_VELOCITY_GROUP = {
-    "ground speed": "horizontal velocity",
-    "track": "horizontal velocity",
-    "vertical speed": "vertical speed",
-}
 _ATTITUDE = ("heading", "pitch", "roll")
 
 
@@ -207,16 +201,18 @@ def derive_attitude(t: NDArray, traj: Trajectory) -> NDArray:
     return np.stack([np.mod(track, 2 * np.pi), pitch, roll], axis=-1)
 
 
-def estimate_noise(tel: Telemetry, ch: Channels) -> dict[str, float]:
-    """1-sigma of every channel the record has, from its kept samples (:mod:`ingest.noise`)."""
+def estimate_noise(tel: Telemetry, ch: Channels, v_n: NDArray | None = None) -> dict[str, float]:
+    """1-sigma of every channel the record has, from its kept samples (:mod:`ingest.noise`);
+    ``v_n`` (n, 3) m/s is the velocity to estimate for (default: the recorded one)."""
+    v_n = tel.v_n if v_n is None else v_n
     out = {
         name: difference_sigma(tel.t, y, ch.keep[name])
         for name, y in (("latitude", ch.north), ("longitude", ch.east), ("height", ch.up))
     }
-    if tel.v_n is not None:
+    if v_n is not None:
         for axis, name in ((0, "v_north"), (2, "v_east")):
-            out[name] = difference_sigma(tel.t, tel.v_n[:, axis], ch.keep["horizontal velocity"])
-        out["v_up"] = difference_sigma(tel.t, tel.v_n[:, 1], ch.keep["vertical speed"])
+            out[name] = difference_sigma(tel.t, v_n[:, axis], ch.keep["horizontal velocity"])
+        out["v_up"] = difference_sigma(tel.t, v_n[:, 1], ch.keep["vertical speed"])
     if tel.euler is not None:
         angles = (np.unwrap(tel.euler[:, 0]), tel.euler[:, 1], tel.euler[:, 2])
         for name, y in zip(_ATTITUDE, angles, strict=True):
@@ -247,8 +243,10 @@ def _floor(name: str) -> float:
 class _Fitter:
     """The position channels' fits under the current masks and noise levels."""
 
-    def __init__(self, tel: Telemetry, ch: Channels, used: dict[str, float], v_n, lower_s):
+    def __init__(self, tel: Telemetry, ch: Channels, used: dict[str, float], v_n, inactive,
+                 lower_s: float):  # fmt: skip
         self.tel, self.ch, self.used, self.v_n, self.lower_s = tel, ch, used, v_n, lower_s
+        self.inactive = inactive  # velocity groups without usable samples
         self.masks_changed = 0  # counts the passes that masked something
         self._cache: tuple[tuple, dict[str, BSpline]] | None = None
 
@@ -257,7 +255,7 @@ class _Fitter:
         out = {}
         for name, (pos_mask, vel_mask) in _MASKS.items():
             keep = self.ch.keep[_MASKS[name][0]]
-            with_v = self.v_n is not None and vel_mask not in self.dropped_groups()
+            with_v = self.v_n is not None and vel_mask not in self.inactive
             out[name] = ChannelFit(
                 sigma=self.used[pos_mask],
                 cutoff_s=cutoffs.get(name, self.lower_s),
@@ -268,9 +266,6 @@ class _Fitter:
                 else None,
             )
         return out
-
-    def dropped_groups(self) -> set[str]:
-        return {_VELOCITY_GROUP[c] for c in self.ch.dropped if c in _VELOCITY_GROUP}
 
     def observations(self, cutoffs: dict[str, float]) -> dict[str, tuple]:
         tel = self.tel
@@ -376,8 +371,8 @@ def reconstruct(
     priors = _priors(tel, settings)
     noise = estimate_noise(tel, ch)
     first = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
+    lower = float(tel.noise.get("cutoff", settings.cutoff_s))
     mask_stale(ch, first)
-    _mask_offset_jumps(ch, first)
     ch.dropped, wrong = judge(ch, agreements(ch, first))
     if wrong:
         raise InputError(
@@ -386,13 +381,12 @@ def reconstruct(
             "the velocity and attitude columns.",
             path=tel.source,
         )
-    noise = estimate_noise(tel, ch)  # on the kept samples
+    v_n, inactive = _velocity(tel, ch, first, lower)
+    _mask_offset_jumps(ch, first, inactive)
+    noise = estimate_noise(tel, ch, v_n)  # on the kept samples
     rec.noise = noise
     rec.used = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
-    groups = {_VELOCITY_GROUP[c] for c in ch.dropped if c in _VELOCITY_GROUP}
-    v_n = None if tel.v_n is None or len(groups) == 2 else tel.v_n
-    lower = float(tel.noise.get("cutoff", settings.cutoff_s))
-    fitter = _Fitter(tel, ch, rec.used, v_n, lower)
+    fitter = _Fitter(tel, ch, rec.used, v_n, inactive, lower)
     smooth = fitter.smoothness(noise)
     for _ in range(JUMP_PASSES):
         if not fitter.jumps({k: s.cutoff_s for k, s in smooth.items()}):
@@ -448,6 +442,62 @@ def _attitude(tel, ch: Channels, position: dict[str, BSpline], lower_s: float):
     return euler, derived
 
 
+def _velocity(tel: Telemetry, ch: Channels, sigma: dict[str, float], lower_s: float):
+    """The velocity the fit is tied to, after the channel judgement, and the velocity groups
+    left without one.
+
+    A dropped vertical speed leaves the height to itself. When only one of ground speed and
+    track contradicts the rest, the other still holds: the horizontal velocity is rebuilt from
+    it and the positions (the track from the bearing of a position-only fit, or the speed from
+    its rate of change), so that the fit keeps a velocity where the data have one.
+
+    Returns
+    -------
+    v_n : (n, 3) m/s or None; inactive : set of "horizontal velocity" / "vertical speed"
+    """
+    if tel.v_n is None:
+        return None, {"horizontal velocity", "vertical speed"}
+    inactive = {"vertical speed"} if "vertical speed" in ch.dropped else set()
+    v_n = tel.v_n.copy()
+    bad = [c for c in ("ground speed", "track") if c in ch.dropped]
+    if len(bad) == 2:
+        inactive.add("horizontal velocity")
+    elif bad:
+        vn, ve = _position_rates(tel, ch, sigma, lower_s)
+        speed = np.hypot(vn, ve) if bad == ["ground speed"] else ch.speed
+        bearing = np.arctan2(ve, vn) if bad == ["track"] else ch.track
+        v_n[:, 0], v_n[:, 2] = speed * np.cos(bearing), speed * np.sin(bearing)
+        ch.speed, ch.track = speed, bearing
+        ch.dropped[bad[0]] += (
+            "; the horizontal velocity is rebuilt from the "
+            + (
+                "positions' bearing and the ground speed"
+                if bad == ["track"]
+                else "track and the positions' rate"
+            )  # fmt: skip
+        )
+    return (None if len(inactive) == 2 else v_n), inactive
+
+
+def _position_rates(tel: Telemetry, ch: Channels, sigma: dict[str, float], lower_s: float):
+    """North and east velocity (n,) m/s of a fit of the horizontal positions alone (cut-off
+    by REML, masked samples left out)."""
+    fits = {
+        name: ChannelFit(sigma[mask], lower_s, None, ch.keep[mask])
+        for name, (mask, _) in _MASKS.items()
+    } | {a: ChannelFit(1.0, lower_s) for a in _ATTITUDE}
+    zeros = np.zeros((len(tel.t), 3))
+    obs = channel_observations(tel.t, tel.lat, tel.lon, tel.h, zeros, None, fits)
+    m, n = earth.principal_radii(tel.lat)
+    rates = []
+    for name, radius in (("lat", m + tel.h), ("lon", (n + tel.h) * np.cos(tel.lat))):
+        y, sig, _, _, keep, _ = obs[name]
+        cutoff = choose_cutoff(spline_system(tel.t, y, sig, keep=keep), lower_s).cutoff_s
+        spline = fit_spline(tel.t, y, sig, cutoff, keep=keep)
+        rates.append(spline.derivative()(tel.t) * radius)
+    return rates[0], rates[1]
+
+
 def _check_sensors(tel: Telemetry, traj: Trajectory, rec: Reconstruction) -> None:
     """Recorded specific force and rate against the reconstructed motion's: a contradicting
     one is named among the dropped (it never builds the IMU, which comes from the motion)."""
@@ -464,14 +514,17 @@ def _check_sensors(tel: Telemetry, traj: Trajectory, rec: Reconstruction) -> Non
             )
 
 
-def _mask_offset_jumps(ch: Channels, sigma: dict[str, float]) -> None:
-    """Position jumps against the integrated velocity (:func:`offset_jumps`), before the fit."""
+def _mask_offset_jumps(ch: Channels, sigma: dict[str, float], inactive: set[str]) -> None:
+    """Position jumps against the integrated velocity (:func:`offset_jumps`), before the fit,
+    where there is a velocity to integrate."""
     if ch.speed is None:
         return
     rates = (ch.speed * np.cos(ch.track), ch.speed * np.sin(ch.track), ch.climb)
     coords = (("latitude", ch.north), ("longitude", ch.east), ("height", ch.up))
     for (name, y), rate in zip(coords, rates, strict=True):
         vel = "vertical speed" if name == "height" else "horizontal velocity"
+        if vel in inactive:
+            continue
         keep = ch.keep[name] & ch.keep[vel]
         record(ch, name, "jump", offset_jumps(ch.t, y, rate, sigma[name], keep, JUMP_SIGMAS))
 

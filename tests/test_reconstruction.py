@@ -343,6 +343,25 @@ def test_real_adsb_track_inside_the_envelope() -> None:
     check_adsb(read_telemetry(TRACK, "adsb"))
 
 
+def test_real_adsb_track_with_a_contradicting_track_channel(tmp_path) -> None:
+    """The issue's third case: the recorded track 100 deg from the direction the positions
+    move over the middle 60 % of the flight. The track is dropped with a warning; the velocity
+    is rebuilt from the ground speed and the positions' bearing; the motion stays inside."""
+    d = pd.read_csv(TRACK)
+    middle = d.index[int(0.2 * len(d)) : int(0.8 * len(d))]
+    d.loc[middle, "track"] = (d.loc[middle, "track"] + 100) % 360
+    d.to_csv(tmp_path / "bad_track.csv", index=False)
+    tel = read_telemetry(tmp_path / "bad_track.csv", "adsb")
+    report = report_of(tel)
+    fit_motion(tel, FitSettings(), report)
+    rec = report.reconstruction
+    assert list(rec.dropped) == ["track"]
+    assert any(
+        w.startswith("the recorded track contradicts the positions") for w in report.warnings
+    )
+    assert rec.verdict == "inside", rec.verdict
+
+
 def test_real_adsb_track_in_canonical_columns_without_noise_hint(tmp_path) -> None:
     tel = read_telemetry(canonical_adsb(tmp_path / "canonical.csv"))
     assert tel.noise == {}
