@@ -302,9 +302,15 @@ def legend() -> str:
     return "   ".join(f"{k} {v}" for k, v in ob.CLASS_SYMBOLS.items())
 
 
+def _short(name: str) -> str:
+    """The method's label of an instrument error (drz, ofx, wxz, ...), else the component."""
+    block = name.split("/")[0]
+    return eb.method_label(name) if block in eb.ERROR_KINDS else name.split("/")[-1]
+
+
 def _first_partner(c: Cell) -> str:
     a = c.algebraic
-    return f" ({a.partners[0].name.split('/')[-1]})" if a.symbol == "v" and a.partners else ""
+    return f" ({_short(a.partners[0].name)})" if a.symbol == "v" and a.partners else ""
 
 
 def print_study(studies: list[MotionStudy], total_s: float) -> None:
@@ -328,7 +334,8 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
         nav_rows.append([q] + cells)
     console.print(
         table(
-            "the same errors on geographic axes, algebraic/estimability (first algebraic partner)",
+            "the same errors on geographic axes, algebraic/estimability (first algebraic partner: "
+            "dr gyro drift, of offset, mkw/mka scale factors, w/a misalignments)",
             ["quantity"] + heads,
             nav_rows,
         )
