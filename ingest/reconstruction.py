@@ -22,6 +22,7 @@ Between reading the telemetry and synthesising the IMU, every input goes through
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -114,7 +115,7 @@ class Reconstruction:
             groups.setdefault((m.channel, m.kind), []).append(m)
         for (channel, kind), items in groups.items():
             n = sum(m.samples for m in items)
-            spans = ", ".join(m.span() for m in sorted(items, key=lambda m: m.t0_s))
+            spans = ", ".join(m.span() for m in _merged(items))
             out.append(
                 f"{channel}: masked {n} {kind} samples ({100 * n / max(self.samples, 1):.1f} %) "
                 f"that contradict the other channels, at {spans} s."
@@ -133,7 +134,7 @@ class Reconstruction:
                 ["largest roll rate, load factor",
                  f"{f.roll_rate_dps:.1f} deg/s, {f.load_factor_g:.2f} g"],
                 ["off the recorded positions, median / p95",
-                 f"{f.track_median_m:.1f} / {f.track_p95_m:.1f} m"],
+                 f"{f.track_median_m:.3g} / {f.track_p95_m:.3g} m"],
             ]  # fmt: skip
         groups = (
             ("position", ("latitude", "longitude", "height"), "m", 1.0),
@@ -169,6 +170,21 @@ class Reconstruction:
             "dropped": dict(self.dropped),
             "derived_attitude": list(self.derived_attitude),
         }
+
+
+def _merged(items: list[Masked]) -> list[Masked]:
+    """The ranges in time order, those of consecutive samples (found in different passes)
+    joined into one."""
+    out: list[Masked] = []
+    for m in sorted(items, key=lambda m: m.t0_s):
+        if out and m.line0 <= out[-1].line1 + 1:
+            last = out[-1]
+            out[-1] = dataclasses.replace(last, t1_s=max(last.t1_s, m.t1_s),
+                                          line1=max(last.line1, m.line1),
+                                          samples=last.samples + m.samples)  # fmt: skip
+        else:
+            out.append(m)
+    return out
 
 
 def _finite(x: float) -> float | None:
@@ -386,6 +402,9 @@ def reconstruct(
     noise = estimate_noise(tel, ch, v_n)  # on the kept samples
     rec.noise = noise
     rec.used = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
+    # without derivative rows the sample weight cancels from a spline (only the cut-off
+    # counts), so the attitude is fitted at the recorder floor, whatever its estimate
+    rec.used |= {a: _floor(a) for a in _ATTITUDE if a in rec.used}
     fitter = _Fitter(tel, ch, rec.used, v_n, inactive, lower)
     smooth = fitter.smoothness(noise)
     for _ in range(JUMP_PASSES):
@@ -399,8 +418,6 @@ def reconstruct(
     position = fitter.splines(cutoffs)
     euler, derived = _attitude(tel, ch, position, lower)
     for a in _ATTITUDE:
-        # without derivative rows the sample weight cancels from a spline (only the cut-off
-        # counts), so the attitude is fitted at the recorder floor, whatever its estimate
         fits[a] = ChannelFit(_floor(a), lower)
         smooth[a] = Smoothness(lower, math.nan, "derived" if a in derived else "recorded")
     traj = Trajectory(**position, **_fit_attitude(tel, euler, v_n, fits))

@@ -333,9 +333,11 @@ def check_adsb(tel) -> None:
     assert fig.roll_rate_dps <= 15.0
     assert fig.track_median_m <= 30.0 and fig.track_p95_m <= 120.0
     assert rec.dropped == {}  # every channel of the sample agrees as a whole
-    text = " ".join(report.warnings)
     for m in rec.masked:  # every masked range is listed, under its channel and kind
-        assert f"{m.channel}: masked" in text and m.span() in text
+        (line,) = [w for w in report.warnings if w.startswith(f"{m.channel}: masked")
+                   and f" {m.kind} samples" in w]  # fmt: skip
+        listed = [[float(x) for x in r.split("-")] for r in line.split(", at ")[1][:-3].split(", ")]
+        assert any(r[0] <= round(m.t0_s) and round(m.t1_s) <= r[-1] for r in listed), m
     assert 0 < sum(m.samples for m in rec.masked) < 0.2 * len(tel)
 
 
