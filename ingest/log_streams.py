@@ -504,6 +504,41 @@ def log_to_streams(log: RawLog, rate_hz: float = 100.0) -> tuple[Streams, list[s
     return streams, warnings
 
 
+def check_heading(streams: Streams, profile) -> None:
+    """Refuse what the filter could not start: a log at rest without the autopilot's attitude,
+    replayed with a profile (``--imu``) whose gyros cannot find north, so that the filter would
+    take the heading from a recorded attitude that is not there.
+
+    Parameters
+    ----------
+    streams : of :func:`log_to_streams` (``metadata["log"]["start"]``)
+    profile : ingest.imu.Profile, the filter's model of the sensors
+    """
+    from fusion.filter import gyrocompass_bound
+
+    start = streams.metadata.get("log", {}).get("start", {})
+    if start.get("kind") != "stationary alignment":
+        return
+    k0 = int(round(start["rest_s"] * streams.metadata["run"]["rate_hz"]))
+    if np.isfinite(streams.truth.euler[min(k0, len(streams.truth.t) - 1), 0]):
+        return
+    in_win = streams.gnss.t <= start["rest_s"]
+    bound = gyrocompass_bound(profile, float(np.mean(streams.gnss.lat[in_win])))
+    if bound <= profile.initial_heading:
+        return
+    raise InputError(
+        f"the log starts at rest without an attitude estimate, and the profile '{profile.name}' "
+        f"models gyros that cannot find north (gyrocompassing to {math.degrees(bound):.3g} deg "
+        f"against its [initial] heading of {math.degrees(profile.initial_heading):.3g} deg), so "
+        "the filter has no heading to start from.",
+        "Log vehicle_attitude (--format imu-csv: ref_heading_deg, ref_pitch_deg, "
+        "ref_roll_deg), or give --imu a profile of the gyros you have if their drift is small "
+        "enough to find north (the log's own gyros do: "
+        f"{start.get('gyrocompassing', 'see the warnings')}).",
+        path=streams.metadata["run"].get("input"),
+    )
+
+
 def read_imu_log(path: str | Path, kind: str, rate_hz: float = 100.0, stages=None):
     """Read a ULog (``kind="ulog"``) or IMU + GNSS CSV (``"imu-csv"``) into streams.
 

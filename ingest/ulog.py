@@ -209,12 +209,14 @@ class _Topics:
             raise error
 
     def vec(self, topic: str, name: str, n: int = 3) -> NDArray:
+        self.need(topic, *(f"{name}[{i}]" for i in range(n)))
         with np.errstate(invalid="ignore"):  # damage reads as NaN: checked where it matters
             return np.column_stack(
                 [self.data[topic][f"{name}[{i}]"].astype(float) for i in range(n)]
             )
 
     def col(self, topic: str, name: str) -> NDArray:
+        self.need(topic, name)
         with np.errstate(invalid="ignore"):
             return np.asarray(self.data[topic][name], dtype=float)
 
@@ -363,6 +365,7 @@ def _ulog_gnss(tp: _Topics, warnings: list[str]) -> tuple[tuple, dict, float | N
         )
     d = tp.data[topic]
     if "latitude_deg" in d:
+        tp.need(topic, "latitude_deg", "longitude_deg")
         lat, lon = tp.col(topic, "latitude_deg"), tp.col(topic, "longitude_deg")
         msl = tp.col(topic, "altitude_msl_m") if "altitude_msl_m" in d else None
         ell = tp.col(topic, "altitude_ellipsoid_m") if "altitude_ellipsoid_m" in d else None

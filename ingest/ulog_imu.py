@@ -152,7 +152,10 @@ def read_imu(tp: _Topics, warnings: list[str]) -> tuple[ImuSamples, ImuSamples, 
     errors: list[InputError] = []
     for label in tp.labels("vehicle_imu", "sensor_combined"):
         reader = _vehicle_imu if label.startswith("vehicle_imu") else _sensor_combined
-        got = reader(tp, label)
+        try:
+            got = reader(tp, label)
+        except InputError as exc:  # a field lost to damage: another instance may do
+            got = exc
         (errors if isinstance(got, InputError) else found).append(got)
     if not found:
         if errors:

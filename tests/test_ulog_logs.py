@@ -343,3 +343,15 @@ def test_tiny_imu_csv(tmp_path, capsys, rows):
     path.write_text("\n".join([header, *body]) + "\n")
     code, err, _ = replay(path, tmp_path, capsys)
     assert code == 2
+
+
+def test_at_rest_without_attitude_needs_a_profile_that_finds_north(traj, tmp_path, capsys):
+    """90 s at rest, no autopilot estimate, gyros as exact as the motion: replayed with the
+    navigation profile (it gyrocompasses), refused with --imu mems, whose 20 deg/h model
+    cannot find north and has no recorded heading to fall back on (a NaN run before)."""
+    synthetic_log(tmp_path / "rest.ulg", window=(0.0, 90.0), traj=traj, reference=False)
+    code, err, _ = replay(tmp_path / "rest.ulg", tmp_path, capsys)
+    assert code == 2 and "no heading to start from" in err and "'mems'" in err
+    out = tmp_path / "nav.rrd"
+    assert main(["run", str(tmp_path / "rest.ulg"), "-o", str(out), "--quiet"]) == 0
+    assert out.exists()
