@@ -65,6 +65,7 @@ def load_segments(
     unchanged (``rebuild`` makes it anew); a ULog or IMU + GNSS CSV is read each time (``replay
     ingest`` makes an MCAP of it)."""
     from ingest import cache
+    from ingest.log_streams import check_heading
     from ingest.mcap_io import read_mcap
     from ingest.segments import split_streams
     from ingest.ulog import detect_format, read_imu_log
@@ -77,7 +78,9 @@ def load_segments(
         raise InputError("the file does not exist.", "Check the path.", path=source)
     kind = detect_format(source, fmt)
     if kind != "telemetry":
-        return [read_imu_log(source, kind, stages=stages)], f"{source} ({kind}, read)"
+        streams, report = read_imu_log(source, kind, stages=stages)
+        check_heading(streams, load_profile(imu))  # a start the filter could not make
+        return [(streams, report)], f"{source} ({kind}, read)"
     key = cache.cache_key(source, columns, imu, seed, DEFAULT_RATE_HZ)
     mcap = cache.cache_path(source, imu, seed, key)
     if not rebuild:
