@@ -15,11 +15,12 @@ the linearisation point :class:`~fusion.measurements.point.Point`:
 
 All but ``epoch_data`` are compiled; the filter kernel (:mod:`fusion.filter_kernel`) calls them
 through :func:`stack`, which walks :data:`SOURCES` at compile time. Adding a source is one new
-module and one entry in :data:`SOURCES`.
+module and its name in :data:`SOURCE_MODULES`.
 """
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -30,13 +31,13 @@ from numba import literal_unroll
 from numba.core.errors import NumbaExperimentalFeatureWarning
 from numpy.typing import NDArray
 
-from fusion.measurements import baro, gnss_position, gnss_velocity
 from fusion.measurements.point import Point, point
 from fusion.rotation import euler2mat_into
 from fusion.states import Layout
 
 #: the registered aiding sources, in update order (rows of one group stack in this order)
-SOURCES = (gnss_position, gnss_velocity, baro)
+SOURCE_MODULES = ("gnss_position", "gnss_velocity", "baro")
+SOURCES = tuple(importlib.import_module(f"{__name__}.{name}") for name in SOURCE_MODULES)
 
 #: the group whose innovations and NIS are recorded: the GNSS fix
 RECORDED_GROUP = 0
