@@ -42,6 +42,11 @@ Entity paths
         observability/mu               log10 mu of the scaled system per filter step
         observability/mu_i/<block>     log10 mu_i per state, one series per component
                                        (+inf: in the null space; see fusion.observability)
+        null_space/<block>/<c>         StateChange per state: "null space" where mu_i is +inf
+        legend/correlation             static TextDocument: the state of each row and column
+                                       of filter/correlation
+        filter/nees/value              navigation NEES per step, float64 (what the summary uses)
+        filter/nees/chi2_95            [lower, upper]: its two-sided 95 % chi-square bounds
         events                         TextLog: ``kind: text`` at each RunResult event
         phase/flight                   StateChange: alignment, ground, airborne
         phase/gnss                     StateChange: available, outage
