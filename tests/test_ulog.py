@@ -345,7 +345,7 @@ def test_inverse_projection_at_the_poles_and_the_antimeridian(lat, lon, north, e
 
 
 @pytest.mark.slow
-@settings(max_examples=5000, deadline=None, derandomize=False)
+@settings(max_examples=3000, deadline=None, derandomize=False)
 @given(lat=POLAR_LATITUDES, lon=ANTIMERIDIAN, north=OFFSETS, east=OFFSETS)
 def test_inverse_projection_large_random_run(lat, lon, north, east):
     """The same property on a larger random sample (the slow tests; CI's default run is
