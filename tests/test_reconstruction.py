@@ -235,37 +235,51 @@ def smoothstep3(x: np.ndarray) -> np.ndarray:
 
 
 def parabola(path: Path, seed: int = 0, ramp: float = 3.0, plateau: float = 20.0):
-    """A zero-g parabola in closed form: level, 1.8 g pull-up, ``plateau`` s at 0 g, 1.8 g
-    pull-out, level, with ``ramp`` s transitions; 150 m/s north; positions only, 1 Hz, 3 m
-    noise on each axis. Returns the 0 g plateau (s) and the load factor n(t)."""
-    pull, lead, dt = 1.8, 60.0, 1e-3
-    climb = (plateau + ramp) / (pull - 1.0)  # vertical speed +v -> -v across the plateau
-    seg = [(lead, 1.0), (climb, pull), (plateau, 0.0), (climb, pull), (lead, 1.0)]
-    t = np.arange(0.0, sum(d for d, _ in seg) + 4 * ramp, dt)
-    n = np.ones_like(t)
-    start, prev, marks = 0.0, 1.0, []
-    for dur, val in seg:
-        n = np.where(t >= start, prev + (val - prev) * smoothstep3((t - start) / ramp), n)
-        marks.append(start)
-        start, prev = start + dur + ramp, val
-    vs = np.cumsum((n - 1.0) * STANDARD_GRAVITY) * dt
-    up = 3000.0 + np.cumsum(vs) * dt
-    ts = np.arange(0.0, t[-1], 1.0)
-    k = np.round(ts / dt).astype(int)
+    """A zero-g parabola as the aircraft flies it: thrust balancing drag (no specific force
+    along the path, dV/dt = -g sin(gamma)), wings level, the load factor n normal to the path
+    (d gamma/dt = g (n - cos gamma) / V) scheduled level 1 -> 1.8 g pull-up for 12 s -> 0 g
+    for ``plateau`` s -> 1.8 g pull-out for 12 s -> 1, with ``ramp`` s transitions, from
+    200 m/s north at 3000 m. Positions only, 1 Hz, 3 m noise on each axis.
+
+    Returns the 0 g plateau (s) and the schedule (t, n).
+    """
+    from scipy.integrate import solve_ivp
+
+    lead, pull = 60.0, 12.0
+    seg = [(lead, 1.0), (pull, 1.8), (plateau, 0.0), (pull, 1.8), (lead, 1.0)]
+    starts = np.cumsum([0.0] + [d + ramp for d, _ in seg[:-1]])
+    values = [v for _, v in seg]
+
+    def load(t: float) -> float:
+        n = values[0]
+        for k in range(1, len(seg)):
+            n += (values[k] - values[k - 1]) * float(smoothstep3((t - starts[k]) / ramp))
+        return n
+
+    def rhs(t, x):  # north, up, speed, flight-path angle
+        _, _, v, gam = x
+        g = STANDARD_GRAVITY
+        return [v * np.cos(gam), v * np.sin(gam), -g * np.sin(gam), g * (load(t) - np.cos(gam)) / v]
+
+    ts = np.arange(0.0, starts[-1] + lead, 1.0)
+    sol = solve_ivp(rhs, (0.0, ts[-1]), [0.0, 3000.0, 200.0, 0.0], t_eval=ts, rtol=1e-10,
+                    atol=1e-8, max_step=0.05)  # fmt: skip
+    north, up = sol.y[0], sol.y[1]
     rng = np.random.default_rng(seed)
     lat0 = math.radians(45.0)
     m, nr = earth.principal_radii(lat0)
     pd.DataFrame(
         {
             "time_s": ts,
-            "lat_deg": np.degrees(lat0 + (150.0 * ts + rng.normal(0, 3.0, ts.size)) / (m + up[k])),
+            "lat_deg": np.degrees(lat0 + (north + rng.normal(0, 3.0, ts.size)) / (m + up)),
             "lon_deg": np.degrees(
-                math.radians(5.0) + rng.normal(0, 3.0, ts.size) / ((nr + up[k]) * math.cos(lat0))
+                math.radians(5.0) + rng.normal(0, 3.0, ts.size) / ((nr + up) * math.cos(lat0))
             ),
-            "alt_m": up[k] + rng.normal(0, 3.0, ts.size),
+            "alt_m": up + rng.normal(0, 3.0, ts.size),
         }
     ).to_csv(path, index=False, float_format="%.10f")
-    return (marks[2] + ramp, marks[2] + ramp + plateau), (t, n)
+    plateau_s = (starts[2] + ramp, starts[2] + ramp + plateau)
+    return plateau_s, (ts, np.array([load(t) for t in ts]))
 
 
 def test_zero_g_parabola_keeps_its_plateau(tmp_path) -> None:
@@ -280,7 +294,7 @@ def test_zero_g_parabola_keeps_its_plateau(tmp_path) -> None:
     f_b, _ = traj.sensed(grid.ravel())
     n_rec = np.linalg.norm(f_b.reshape(*grid.shape, 3).mean(axis=1), axis=1) / STANDARD_GRAVITY
     assert np.max(np.abs(n_rec - 0.0)) < 0.15
-    pull = np.arange(z1 + 8.0, z1 + 14.0, 1.0)  # well inside the pull-out
+    pull = np.arange(z1 + 6.0, z1 + 12.0, 1.0)  # well inside the pull-out
     f_pull, _ = traj.sensed(pull)
     np.testing.assert_allclose(np.linalg.norm(f_pull, axis=1) / STANDARD_GRAVITY, 1.8, atol=0.15)
 
@@ -406,8 +420,8 @@ def test_parabola_is_outside_a_transport_envelope_but_inside_its_own(tmp_path) -
     parabola(tmp_path / "parabola.csv")
     tel = read_telemetry(tmp_path / "parabola.csv")
     traj, rec, _ = reconstruct(tel)
-    assert rec.verdict.startswith("outside: ") and "up " in rec.verdict
-    env = Envelope(forward_g=(-2.0, 2.0), up_g=(-0.5, 2.2))
+    assert rec.verdict.startswith("outside: up ") and "forward" not in rec.verdict
+    env = Envelope(up_g=(-0.25, 2.2))  # a parabolic-flight profile's
     _, own, _ = reconstruct(tel, envelope=env)
     assert own.verdict == "inside"
 
