@@ -143,7 +143,11 @@ class Reconstruction:
         )
         for label, names, unit, scale in groups:
             if names[0] in self.noise:
-                est = ", ".join(f"{self.noise[k] * scale:.3g}" for k in names)
+                # "-": too few evenly spaced moving samples to tell (the prior is used)
+                est = ", ".join(
+                    f"{self.noise[k] * scale:.3g}" if math.isfinite(self.noise[k]) else "-"
+                    for k in names
+                )
                 used = ", ".join(f"{self.used[k] * scale:.3g}" for k in names)
                 rows.append([f"noise estimated (used) {label}, {unit}", f"{est} ({used})"])
         cut = ", ".join(f"{k} {s.cutoff_s:.1f}" for k, s in self.smoothness.items())
