@@ -252,6 +252,10 @@ def _priors(tel: Telemetry, settings: FitSettings) -> dict[str, float]:
     )
 
 
+def _below_floor(sigma: float, name: str) -> bool:
+    return math.isfinite(sigma) and sigma <= _floor(name)
+
+
 def _floor(name: str) -> float:
     """The recorder-class noise the fit never goes below (the defaults of FitSettings)."""
     s = FitSettings()
@@ -302,9 +306,11 @@ class _Fitter:
         vel = {"lat": "v_north", "lon": "v_east", "h": "v_up"}
         out = {}
         for name, (y, sig, yd, sd, keep, keep_d) in obs.items():
-            clean = not noise[_MASKS[name][0]] > _floor(_MASKS[name][0])
+            # recorder-clean: the noise is measurably below the floor (NaN, too few evenly
+            # spaced moving samples to tell, is not clean: the likelihood still can tell)
+            clean = _below_floor(noise[_MASKS[name][0]], _MASKS[name][0])
             if yd is not None:
-                clean &= not noise.get(vel[name], 0.0) > _floor(vel[name])
+                clean &= _below_floor(noise.get(vel[name], 0.0), vel[name])
             if clean:
                 out[name] = Smoothness(self.lower_s, math.nan, "recorder-clean")
                 continue

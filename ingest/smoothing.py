@@ -27,6 +27,7 @@ match the scatter of the samples about the fit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,9 @@ from ingest.trajectory import DEGREE, PENALTY_ORDER, SplineSystem, penalty_weigh
 MAX_CUTOFF_S = 120.0
 #: grid points per decade of cut-off period
 GRID_PER_DECADE = 8
+#: observations (samples and velocity samples) needed before the likelihood is asked: a
+#: handful cannot tell noise from motion, and the cut-off stays at the lower bound
+MIN_ROWS = 20
 
 
 @dataclass(frozen=True)
@@ -78,7 +82,10 @@ class Restricted:
         """(-2 log-likelihood up to a constant, phi) at ``cutoff_s``."""
         s = self.system
         lam = penalty_weight(s, cutoff_s)
-        cb = cholesky_banded(self.normal + lam * self.penalty)
+        try:
+            cb = cholesky_banded(self.normal + lam * self.penalty)
+        except np.linalg.LinAlgError:  # too few samples to pin the spline down at this lam
+            return math.inf, math.nan
         coef = cho_solve_banded((cb, False), s.rhs)
         r = s.basis @ coef - s.y
         q = float(np.sum(s.weights * r**2))
@@ -88,6 +95,8 @@ class Restricted:
         d = np.diff(coef, n=PENALTY_ORDER)
         q += lam * float(d @ d)
         dof = s.rows - PENALTY_ORDER
+        if not q > 0.0:  # an exact fit: no noise left to weigh the smoothness against
+            return math.inf, math.nan
         logdet = 2.0 * float(np.sum(np.log(cb[DEGREE])))
         return dof * np.log(q) + logdet - self.rank * np.log(lam), q / dof
 
@@ -97,17 +106,23 @@ def choose_cutoff(
 ) -> Smoothness:
     """The cut-off period (s) in ``[lower_s, upper_s]`` that maximises the restricted
     likelihood of ``system`` (see the module docstring)."""
+    if system.rows < MIN_ROWS:
+        return Smoothness(float(lower_s), math.nan, "lower")
     upper_s = max(upper_s, lower_s)
     n = max(int(np.ceil(np.log10(upper_s / lower_s) * GRID_PER_DECADE)) + 1, 2)
     grid = np.geomspace(lower_s, upper_s, n)
     crit = Restricted(system)
     values = np.array([crit.evaluate(c) for c in grid])
+    if not np.isfinite(values[:, 0]).any():
+        return Smoothness(float(lower_s), math.nan, "lower")
     k = int(np.argmin(values[:, 0]))
     if k == 0 or k == n - 1:
         bound = "lower" if k == 0 else "upper"
         return Smoothness(float(grid[k]), float(np.sqrt(values[k, 1])), bound)
     # parabola through the best point and its neighbours, in log cut-off (equal spacing)
     f0, f1, f2 = values[k - 1 : k + 2, 0]
+    if not np.isfinite([f0, f2]).all():
+        return Smoothness(float(grid[k]), float(np.sqrt(values[k, 1])))
     denom = f0 - 2.0 * f1 + f2
     shift = 0.5 * (f0 - f2) / denom if denom > 0 else 0.0
     best = float(np.exp(np.log(grid[k]) + shift * np.log(grid[1] / grid[0])))
