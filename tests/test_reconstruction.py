@@ -450,3 +450,41 @@ def test_a_file_of_several_aircraft_is_refused_or_filtered(tmp_path) -> None:
     assert len(tel) == 300 and tel.line[0] == len(d) + 2  # the lines of the file
     with pytest.raises(InputError, match="no rows of the aircraft 'KLM1'"):
         read_telemetry(path, "adsb", aircraft="KLM1")
+
+
+# ---------------------------------------------------------------------------------------------
+# the smoothness the likelihood chooses against the best one in hindsight
+
+
+@pytest.mark.parametrize("period_s, sigma", [(60.0, 3.0), (20.0, 3.0), (100.0, 10.0)])
+def test_restricted_likelihood_chooses_a_near_best_cutoff(period_s, sigma) -> None:
+    """A smooth signal with white noise of known sigma: the REML cut-off's error against the
+    truth is within 30 % of the best error any cut-off gives (found by trying them all, which
+    needs the truth), and the noise scale it reports is the injected one (within 15 %)."""
+    from ingest.smoothing import choose_cutoff
+    from ingest.trajectory import fit_spline, spline_system
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 600.0)
+    truth = 200.0 * np.sin(2.0 * np.pi * t / period_s)
+    y = truth + rng.normal(0.0, sigma, t.size)
+    chosen = choose_cutoff(spline_system(t, y, sigma), 3.0, 300.0)
+
+    def error(cutoff: float) -> float:
+        return float(np.sqrt(np.mean((fit_spline(t, y, sigma, cutoff)(t) - truth) ** 2)))
+
+    best = min(error(c) for c in np.geomspace(3.0, 300.0, 60))
+    assert error(chosen.cutoff_s) <= 1.3 * best
+    assert chosen.scale == pytest.approx(1.0, abs=0.15)
+
+
+def test_ingest_summary_states_the_verdict(tmp_path, capsys) -> None:
+    from replay.cli import main
+
+    csv = tmp_path / "own.csv"
+    own_track().to_csv(csv, index=False, float_format="%.10f")
+    assert main(["ingest", str(csv), "-o", str(tmp_path / "own.mcap")]) == 0
+    text = capsys.readouterr()
+    out = text.out + text.err
+    assert "reconstruction" in out and "inside" in out
+    assert "noise estimated (used) position, m" in out and "dropped channels" in out
