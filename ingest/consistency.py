@@ -40,6 +40,10 @@ from fusion.units import FACTORS, STANDARD_GRAVITY
 
 #: a held value is stale once the motion moves it this many noise sigmas away
 STALE_SIGMAS = 4.0
+#: a held velocity hides accelerations up to this (m/s^2, ~0.1 g: a held message over a few
+#: seconds of gentle manoeuvre, or a velocity quantised coarser than its change) before the
+#: positions' departure from its straight line counts against it
+STALE_ACCEL_MPS2 = 1.0
 #: the comparison windows of whole channels (s)
 WINDOW_S = 10.0
 #: a channel failing more than this share of its windows contradicts its witness
@@ -124,7 +128,8 @@ class Agreement:
 class Channels:
     """The track's channels in local metres and their masks.
 
-    north, east, up : (n,) m from the first sample; speed, track, climb : (n,) m/s, rad, m/s
+    north, east, up : (n,) m along the path from the first sample (each step in its local
+    level frame); speed, track, climb : (n,) m/s, rad, m/s
     from the velocity (None without one); euler : (n, 3) rad or None
     raw : the latitude, longitude and height as read (a repeat is a repeat of these, not of
     the metres, which move with the height through the radius)
@@ -157,9 +162,13 @@ def local_channels(
     euler: NDArray | None,
 ) -> Channels:
     """Positions as local north/east/up metres and the velocity as speed, track and climb."""
+    # each step in the local level frame of its midpoint, summed: a path length along north
+    # and east, whose differences are displacements wherever the aircraft is (a longitude
+    # difference times the local cos(lat) would add the meridians' convergence to them)
     m, n = earth.principal_radii(lat)
-    north = (lat - lat[0]) * (m + h)
-    east = np.unwrap(lon - lon[0]) * (n + h) * np.cos(lat)
+    r_n, r_e = m + h, (n + h) * np.cos(lat)
+    north = np.concatenate([[0.0], np.cumsum(np.diff(lat) * 0.5 * (r_n[1:] + r_n[:-1]))])
+    east = np.concatenate([[0.0], np.cumsum(wrap_pi(np.diff(lon)) * 0.5 * (r_e[1:] + r_e[:-1]))])
     speed = track = climb = None
     if v_n is not None:
         speed = np.hypot(v_n[:, 0], v_n[:, 2])
@@ -231,8 +240,35 @@ def stale_repeats(
     return out
 
 
+def stale_velocity(
+    t: NDArray, v: NDArray, pos: NDArray, keep: NDArray, sigma_pos: float, sigma_vel: float
+) -> NDArray:
+    """Held velocity samples that the positions contradict: (n,) bool.
+
+    A velocity (n, k) held bit for bit (every component: the whole message repeated) claims
+    the positions (n, k) m moved by ``v * dt`` since the hold began; a held sample whose
+    positions moved otherwise by more than ``STALE_SIGMAS`` sigmas of that comparison
+    (both positions' noise and the velocity's over the time held) plus what an acceleration of
+    ``STALE_ACCEL_MPS2`` explains is stale. Only positions
+    that are themselves kept (``keep`` (n,) bool) can accuse a velocity.
+    """
+    held = np.r_[False, np.all(v[1:] == v[:-1], axis=1)]
+    out = np.zeros(len(t), dtype=bool)
+    for a, b in _ranges(held):
+        start, idx = a - 1, np.arange(a, b + 1)
+        dt = t[idx] - t[start]
+        claimed = v[start][None, :] * dt[:, None]
+        moved = pos[idx] - pos[start][None, :]
+        off = np.linalg.norm(moved - claimed, axis=1)
+        tol = STALE_SIGMAS * np.sqrt(2.0 * sigma_pos**2 + (sigma_vel * dt) ** 2)
+        tol = tol + 0.5 * STALE_ACCEL_MPS2 * dt**2
+        out[idx] = (off > tol) & keep[idx] & keep[start]
+    return out
+
+
 def mask_stale(ch: Channels, sigma: dict[str, float]) -> None:
-    """Mask the stale repeats of the three coordinates (:func:`stale_repeats`)."""
+    """Mask the stale repeats of the three coordinates (:func:`stale_repeats`), judged by the
+    velocity where there is one."""
     if ch.speed is not None:
         rates = (ch.speed * np.cos(ch.track), ch.speed * np.sin(ch.track), ch.climb)
     else:
@@ -241,6 +277,50 @@ def mask_stale(ch: Channels, sigma: dict[str, float]) -> None:
     for (name, y), rate in zip(coords, rates, strict=True):
         held = stale_repeats(ch.t, ch.raw[name], y, rate, sigma[name])
         record(ch, name, "stale repeat", held)
+
+
+def mask_stale_velocity(ch: Channels, sigma: dict[str, float], inactive: set[str]) -> None:
+    """Mask the stale repeats of the velocity (:func:`stale_velocity`), judged by the
+    positions that are left after their own stale repeats and jumps are masked.
+
+    The velocity's sigma there is its disagreement with the positions' rate over
+    ``WINDOW_S`` windows, where that is larger than its noise: a recorder's velocity that is
+    a few tenths of a m/s off its positions' rate (the bundled flight's) is not stale when it
+    holds still in steady flight.
+    """
+    if ch.speed is None:
+        return
+    vn, ve = ch.speed * np.cos(ch.track), ch.speed * np.sin(ch.track)
+    if "horizontal velocity" not in inactive:
+        keep = ch.keep["latitude"] & ch.keep["longitude"]
+        pos = np.column_stack([ch.north, ch.east])
+        sigma_h = math.hypot(sigma["latitude"], sigma["longitude"])
+        sigma_v = max(
+            math.hypot(sigma["v_north"], sigma["v_east"]),
+            _rate_disagreement(ch, keep & ch.keep["horizontal velocity"], pos, (vn, ve)),
+        )
+        held = stale_velocity(ch.t, np.column_stack([vn, ve]), pos, keep, sigma_h, sigma_v)
+        record(ch, "horizontal velocity", "stale repeat", held)
+    if "vertical speed" not in inactive:
+        keep, up = ch.keep["height"], ch.up[:, None]
+        sigma_v = max(
+            sigma["v_up"], _rate_disagreement(ch, keep & ch.keep["vertical speed"], up, (ch.climb,))
+        )
+        held = stale_velocity(ch.t, ch.climb[:, None], up, keep, sigma["height"], sigma_v)
+        record(ch, "vertical speed", "stale repeat", held)
+
+
+def _rate_disagreement(ch: Channels, keep: NDArray, pos: NDArray, rates: tuple) -> float:
+    """Robust 1-sigma (m/s, per component) of the positions' mean rate over ``WINDOW_S``
+    windows minus the velocity's mean over the same window."""
+    from ingest.noise import clipped_rms
+
+    i, j = _windows(ch, keep)
+    if i.size < MIN_WINDOWS:
+        return 0.0
+    dt = ch.t[j] - ch.t[i]
+    d = [(pos[j, k] - pos[i, k]) / dt - _mean(ch.t, r, i, j) for k, r in enumerate(rates)]
+    return clipped_rms(np.concatenate(d))
 
 
 def offset_jumps(

@@ -28,7 +28,7 @@ from ingest.trajectory import Trajectory
 #: the 1 s means slide in steps of this length (s): each step's mean specific force and rate
 #: are its velocity and angle increments over its length (Gauss-Legendre, as the IMU's), so
 #: a 1 s mean is exact whatever the step; the step only sets where the windows may start
-MEAN_STEP_S = 0.1
+MEAN_STEP_S = 0.2
 #: averaging window of the specific force and the roll rate (s)
 MEAN_WINDOW_S = 1.0
 

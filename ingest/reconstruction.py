@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline
+from scipy.ndimage import maximum_filter1d
 
 from fusion import earth
 from fusion.units import FACTORS
@@ -42,6 +43,7 @@ from ingest.consistency import (
     judge,
     local_channels,
     mask_stale,
+    mask_stale_velocity,
     offset_jumps,
     record,
     sensor_agreements,
@@ -67,7 +69,10 @@ if TYPE_CHECKING:
 #: fit of the others is a jump
 JUMP_SIGMAS = 6.0
 #: fits with jumps masked at most (each pass masks what the previous fit shows)
-JUMP_PASSES = 3
+JUMP_PASSES = 6
+#: samples either side within which a far position and a far velocity sample compete for
+#: being the wrong one (a pass masks only the farther)
+CULPRIT_WINDOW = 5
 #: more than this share of the positions masked: nothing consistent remains
 MAX_MASKED_SHARE = 0.5
 #: below this ground speed the track is undefined and the derived heading is held (m/s)
@@ -331,7 +336,12 @@ class _Fitter:
         return self._cache[1]
 
     def jumps(self, cutoffs: dict[str, float]) -> bool:
-        """Mask the samples too far from the fit; True if any were masked."""
+        """Mask the samples too far from the fit; True if any were masked.
+
+        Where a position and a velocity sample of the same channel are both far within
+        ``CULPRIT_WINDOW`` samples of each other, one is wrong and has pulled the fit onto the
+        other: only the farther (in its own sigmas) is masked in this pass.
+        """
         obs, _ = self.observations(cutoffs)
         splines = self.splines(cutoffs)
         tel, found = self.tel, False
@@ -341,29 +351,44 @@ class _Fitter:
         for name, (y, _sig, yd, _sd, _keep, _keep_d) in obs.items():
             pos_mask, vel_mask = _MASKS[name]
             r = (splines[name](tel.t) - y) * radius[name]
-            found |= self._mask_far(pos_mask, r, self.used[pos_mask])
-            if yd is not None:
-                rd = (splines[name].derivative()(tel.t) - yd) * radius[name]
-                found |= self._mask_far(vel_mask, rd, self.used[vel[name]])
+            z = self._far(pos_mask, r, self.used[pos_mask])
+            if yd is None:
+                found |= self._mask(pos_mask, z > 0, self.used[pos_mask])
+                continue
+            rd = (splines[name].derivative()(tel.t) - yd) * radius[name]
+            zd = self._far(vel_mask, rd, self.used[vel[name]])
+            size = 2 * CULPRIT_WINDOW + 1
+            near_p = maximum_filter1d(z, size, mode="constant")
+            near_v = maximum_filter1d(zd, size, mode="constant")
+            found |= self._mask(pos_mask, (z > 0) & (near_p >= near_v), self.used[pos_mask])
+            found |= self._mask(vel_mask, (zd > 0) & (near_v > near_p), self.used[vel[name]])
         self.masks_changed += found
         return found
 
-    def _mask_far(self, channel: str, r: NDArray, sigma: float) -> bool:
-        """Mask the kept samples of ``channel`` whose residual ``r`` is beyond JUMP_SIGMAS
-        sigmas; a position that barely moved from the sample before is a stale repeat (held
-        to within its noise, not bit for bit), any other a jump."""
+    def _far(self, channel: str, r: NDArray, sigma: float) -> NDArray:
+        """|r| in sigmas (the larger of ``sigma`` and the residuals' own robust scale) where
+        the kept samples of ``channel`` are beyond JUMP_SIGMAS of them, else 0."""
         keep = self.ch.keep[channel]
         scale = max(sigma, clipped_rms(r[keep])) if keep.any() else sigma
-        far = keep & (np.abs(r) > JUMP_SIGMAS * scale)
+        z = np.abs(r) / scale
+        return np.where(keep & (z > JUMP_SIGMAS), z, 0.0)
+
+    def _mask(self, channel: str, far: NDArray, sigma: float) -> bool:
+        """Mask ``far`` in ``channel``: a position that barely moved from the sample before (held
+        to within its noise) or a velocity equal to it bit for bit is a stale repeat, any other
+        a jump."""
         if not far.any():
             return False
         coord = {"latitude": self.ch.north, "longitude": self.ch.east, "height": self.ch.up}
         if channel in coord:
             step = np.abs(np.diff(coord[channel], prepend=np.nan))
             held = far & (step <= STALE_SIGMAS * sigma * math.sqrt(2.0))
-            record(self.ch, channel, "stale repeat", held)
-            far &= ~held
-        record(self.ch, channel, "jump", far)
+        else:  # a velocity repeated bit for bit (every component of its group)
+            axes = [1] if channel == "vertical speed" else [0, 2]
+            v = self.v_n[:, axes]
+            held = far & np.r_[False, np.all(v[1:] == v[:-1], axis=1)]
+        record(self.ch, channel, "stale repeat", held)
+        record(self.ch, channel, "jump", far & ~held)
         return True
 
 
@@ -408,6 +433,7 @@ def reconstruct(
             path=tel.source,
         )
     v_n, inactive = _velocity(tel, ch, first, lower)
+    mask_stale_velocity(ch, first, inactive)  # before a held velocity can accuse positions
     _mask_offset_jumps(ch, first, inactive)
     noise = estimate_noise(tel, ch, v_n)  # on the kept samples
     rec.noise = noise
@@ -552,7 +578,12 @@ def _mask_offset_jumps(ch: Channels, sigma: dict[str, float], inactive: set[str]
         vel = "vertical speed" if name == "height" else "horizontal velocity"
         if vel in inactive:
             continue
-        keep = ch.keep[name] & ch.keep[vel]
+        good = ch.keep[vel]
+        if not good.any():
+            continue
+        # masked velocity samples (stale) are bridged, and their positions not judged by them
+        rate = np.interp(ch.t, ch.t[good], rate[good])
+        keep = ch.keep[name] & good
         record(ch, name, "jump", offset_jumps(ch.t, y, rate, sigma[name], keep, JUMP_SIGMAS))
 
 

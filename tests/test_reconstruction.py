@@ -150,6 +150,29 @@ def test_stale_repeats_are_masked_and_named(tmp_path) -> None:
     assert rec.verdict == "inside"
 
 
+def test_stale_velocity_in_a_turn_is_masked_and_named(tmp_path) -> None:
+    """Ground speed, track and vertical speed held for 8 s in the turn (the receiver repeating
+    its last velocity message) while the positions curve on: every held sample is masked as a
+    stale repeat (those the positions' departure from the held straight line shows at once,
+    the first two or three by the fit), the last fresh one at most as a jump, no position."""
+    df = own_track()
+    hold = (df.time_s > 425) & (df.time_s <= 433)
+    df.loc[hold, ["gs_mps", "track_deg", "vs_mps"]] = df.loc[
+        df.time_s == 425, ["gs_mps", "track_deg", "vs_mps"]
+    ].values
+    tel, traj, report = reconstructed(df, tmp_path, "stale_velocity.csv")
+    rec = report.reconstruction
+    t0 = 300.0
+    stale = [m for m in rec.masked if m.kind == "stale repeat"]
+    assert {m.channel for m in rec.masked} == {"horizontal velocity"}
+    held = {t for m in stale for t in range(round(m.t0_s), round(m.t1_s) + 1)}
+    assert held == set(range(round(426 - t0), round(433 - t0) + 1))
+    assert all(425 - t0 <= m.t0_s for m in rec.masked if m.kind == "jump")
+    assert sum(m.samples for m in rec.masked if m.kind == "jump") <= 1
+    assert any(w.startswith("horizontal velocity: masked") for w in report.warnings)
+    assert rec.verdict == "inside"
+
+
 def test_position_jumps_are_masked_and_named(tmp_path) -> None:
     """One sample 600 m north of the track, three samples 400 m east of it."""
     df = own_track()
