@@ -169,6 +169,8 @@ MOVING_SPEED_MPS = 30.0  # m/s; above taxi speed the position noise is small aga
 MIN_MOVING_STEPS = 10  # moving steps needed before positions are compared with velocity
 MIN_PATH_M = 5e3  # m; distance flown needed before positions are compared with velocity
 RATIO_TOLERANCE = 1.5  # positions vs velocity: wind or crab never explain more than this
+UNIT_RATIO_REFUSED = 20.0  # ... beyond this factor, with a sample step outside the next line's
+TELEMETRY_STEP_S = (0.01, 60.0)  # range, the time is in another unit (ms read as s: 1000)
 RADIAN_PATH_RATIO = 0.1  # path / integral of speed below this: positions are radians (1/57)
 MIN_CLIMB_M = 300.0  # m of integrated vertical speed before height is compared with it
 HEADING_AGREES = math.radians(30.0)  # heading vs track: crab and magnetic variation stay inside
@@ -1306,6 +1308,22 @@ def _check_units_against_positions(r: _Reader, t, lat, lon, h, v_n, raw) -> None
                 "there to confirm it.",
                 where=" and ".join(r.col(c) for c in suspects),
             )
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    if (
+        ratio is not None
+        and not 1.0 / UNIT_RATIO_REFUSED <= ratio[0] <= UNIT_RATIO_REFUSED
+        and not TELEMETRY_STEP_S[0] <= step <= TELEMETRY_STEP_S[1]
+    ):
+        # Not a warning: a replay of a record in ms read as s would last 1000 times as long
+        # (an 83 h replay of 5 min, 4 GB of MCAP), and no recorder samples every 1000 s.
+        raise r.error(
+            f"the samples are {step:.3g} s apart and the positions move {ratio[0]:.3g} times "
+            "as far as the velocity says: the time is in another unit than it is read in "
+            "(1000 or 0.001 means ms vs s).",
+            'Declare the unit of the time column in [units] of a column map, e.g. time_s = "ms" '
+            "(--columns MAP.toml).",
+            where=r.col("time_s"),
+        )
     if ratio is not None and not 1.0 / RATIO_TOLERANCE <= ratio[0] <= RATIO_TOLERANCE:
         r.warn(
             f"the positions move {ratio[0]:.3g} times as far as the velocity says (over "

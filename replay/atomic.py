@@ -21,6 +21,19 @@ def refuse_input_as_output(source: str | Path, out: str | Path) -> None:
         )
 
 
+def output_path(given: str | None, default: Path) -> Path:
+    """The path of an ``-o``-style option, ``default`` when it is not given; an empty name (an
+    unset shell variable) is refused rather than read as the default or as the folder ``.``."""
+    if given is None:
+        return Path(default)
+    if not given.strip():
+        raise InputError(
+            "the output name is empty.",
+            "Give a file name (e.g. -o flight.rrd), or leave the option out for the default.",
+        )
+    return Path(given)
+
+
 def refuse_existing(target: str | Path, force: bool) -> None:
     """Check, before any work, that ``target`` can be written: its folder exists and is
     writable, it is not a folder, and it does not exist unless ``force`` (outputs are kept

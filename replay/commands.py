@@ -19,7 +19,7 @@ from fusion.summary import Figures, run_figures
 from ingest.imu import Profile, load_profile
 from ingest.pipeline import IngestReport, ingest_segments
 from ingest.streams import Streams
-from replay.atomic import refuse_existing, refuse_input_as_output
+from replay.atomic import output_path, refuse_existing, refuse_input_as_output
 from replay.errors import InputError
 from replay.progress import Stages, console, table
 
@@ -233,7 +233,7 @@ def outages_from_args(
 
 def cmd_run(args) -> int:
     source = Path(args.input)
-    out = Path(args.output) if args.output else source.with_suffix(".rrd")
+    out = output_path(args.output, source.with_suffix(".rrd"))
     refuse_input_as_output(source, out)
     refuse_existing(out, args.force)
     profile = load_profile(args.imu)
@@ -342,7 +342,7 @@ def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dic
 
 def cmd_ingest(args) -> int:
     source = Path(args.input)
-    out = Path(args.output) if args.output else source.with_suffix(".mcap")
+    out = output_path(args.output, source.with_suffix(".mcap"))
     refuse_input_as_output(source, out)
     refuse_existing(out, args.force)
     t0 = time.perf_counter()

@@ -69,7 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from replay import options
-from replay.atomic import refuse_existing
+from replay.atomic import output_path, refuse_existing
 from replay.errors import InputError
 
 #: the four variants of the method's comparison (section 8)
@@ -225,9 +225,10 @@ def check_outages(telemetry, configs: list[RunConfig]) -> None:
     for c in configs:
         if c.outage <= 0:
             continue
-        if c.outage_start is None:
-            continue  # centred by the run itself, in the same airborne part
-        problem = outage_problem((c.outage_start, c.outage_start + c.outage), span)
+        start = c.outage_start
+        if start is None:  # centred by the run itself in the airborne part: it must fit there
+            start = 0.5 * (span[0] + span[1] - c.outage)
+        problem = outage_problem((start, start + c.outage), span)
         if problem:
             raise InputError(
                 f"configuration {c.label or auto_label(c)!r}: {problem}.",
@@ -1309,8 +1310,8 @@ def cmd_compare(args) -> int:
             "Give a telemetry CSV (its IMU and GNSS are simulated for every seed).",
             path=source,
         )
-    csv_out = Path(args.output) if args.output else source.with_name(f"{source.stem}-compare.csv")
-    rrd_out = Path(args.rrd) if args.rrd else source.with_name(f"{source.stem}-compare.rrd")
+    csv_out = output_path(args.output, source.with_name(f"{source.stem}-compare.csv"))
+    rrd_out = output_path(args.rrd, source.with_name(f"{source.stem}-compare.rrd"))
     refuse_existing(csv_out, args.force)
     refuse_existing(rrd_out, args.force)
     outage, start = _single_outage(args)
@@ -1356,8 +1357,10 @@ def cmd_sweep(args) -> int:
 
     spec_path = Path(args.spec)
     spec = read_spec(spec_path)
-    results = Path(args.output) if args.output else spec_path.with_suffix(".jsonl")
-    csv_out = Path(args.csv) if args.csv else results.with_suffix(".csv")
+    results = output_path(args.output, spec_path.with_suffix(".jsonl"))
+    csv_out = output_path(args.csv, results.with_suffix(".csv"))
+    for target in (results, csv_out):  # before any run (results resume: existing is fine)
+        refuse_existing(target, force=True)
     backend = make_backend(args.jobs, args.scheduler)
     t0 = time.perf_counter()
     try:
