@@ -308,9 +308,14 @@ def transition(fdt, n_rows):
     on are zero (the instrument errors are constants, eq. 19): only the first ``n_rows`` rows
     need products, ``Phi = [[A, B], [0, I]]``."""
     n = fdt.shape[0]
-    nav = fdt[:n_rows]
-    phi = np.eye(n)
-    phi[:n_rows] += nav + 0.5 * (np.ascontiguousarray(nav[:, :n_rows]) @ nav)
+    nav = np.ascontiguousarray(fdt[:n_rows])
+    sq = np.ascontiguousarray(nav[:, :n_rows]) @ nav
+    phi = np.zeros((n, n))
+    for i in range(n):
+        phi[i, i] = 1.0
+    for i in range(n_rows):  # element loops: numba compiles no shape checks for them
+        for j in range(n):
+            phi[i, j] += nav[i, j] + 0.5 * sq[i, j]
     return phi
 
 
@@ -324,7 +329,10 @@ def process_noise(a, gq, dt):
 @numba.njit(cache=True)
 def _transitions_kernel(f, dt, n_rows, out):
     for s in range(f.shape[0]):
-        out[s] = transition(f[s] * dt[s], n_rows)
+        phi = transition(f[s] * dt[s], n_rows)
+        for i in range(phi.shape[0]):
+            for j in range(phi.shape[1]):
+                out[s, i, j] = phi[i, j]
 
 
 def transition_matrices(f: NDArray, dt: NDArray, layout: Layout) -> NDArray:

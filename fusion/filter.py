@@ -508,6 +508,9 @@ def _loop(streams, profile, config, su: Setup, rec: Records, progress) -> None:
     noise = filter_kernel.Noise(su.qc, su.q_states)
     for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
         s1 = min(s0 + KERNEL_CHUNK, len(su.epochs))
-        filter_kernel.run_epochs(nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop)
+        with measurements.compiling():
+            filter_kernel.run_epochs(
+                nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop
+            )
         if progress is not None:
             progress(s1 - s0)

@@ -153,6 +153,14 @@ def _imu_inverse(acc, scale0, mis0):
 
 
 @numba.njit(cache=True)
+def _copy2(src, dst):
+    """``dst[:, :] = src`` element by element (numba compiles no shape checks for it)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@numba.njit(cache=True)
 def _aid(s, pt, fs, aid, rec):
     """The updates of the registered aiding sources at epoch s, group by group."""
     n = len(fs.x)
@@ -243,17 +251,18 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
                 g[i, j] = g_full[keep[i], j]
         gq = g[:n_nav] @ noise.qc @ g[:n_nav].T
         phi = kalman.predict(x, p, f, gq, noise.q_states, dt, n_nav)
-        rec.w[s], rec.f[s] = w_mean, f_mean
         for i in range(3):
+            rec.w[s, i], rec.f[s, i] = w_mean[i], f_mean[i]
             rec.lin[s, i] = nav.pos[i]
             rec.lin[s, 3 + i] = nav.vel[i]
             rec.lin[s, 6 + i] = euler[i]
         if rec.phi.shape[0] > 0:
-            rec.phi[s] = phi
-            rec.prior[s] = p
+            _copy2(phi, rec.phi[s])
+            _copy2(p, rec.prior[s])
         # 4. the aiding sources' updates (the GNSS fix, the baro)
         _aid(s, Point(nav.pos, nav.vel, nav.c_nb, euler, w_mean, aid.lever, acc, col), fs, aid, rec)
-        rec.x[s] = x
+        for i in range(n):
+            rec.x[s, i] = x[i]
         # 5. output: feedback (closed loop) or the SINS minus the estimate (open loop)
         c_out = np.empty((3, 3))
         # from the corrected angles (euler is still the SINS's): a new C_nb stays orthonormal
@@ -271,13 +280,15 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
                 nav.prev[2, i] -= x[vel0 + i]
                 rec.est[s, i] = nav.pos[i]
                 rec.est[s, 3 + i] = nav.vel[i]
-            nav.c_nb[:, :] = c_out
+            _copy2(c_out, nav.c_nb)
             for i in range(n_nav, n):
                 acc[keep[i]] += x[i]
                 rec.x[s, i] = acc[keep[i]]
-            x[:] = 0.0
+            for i in range(n):
+                x[i] = 0.0
         mat2euler_into(c_out, euler)
-        rec.est[s, 6:9] = euler
+        for i in range(3):
+            rec.est[s, 6 + i] = euler[i]
         for i in range(n):
             rec.sigma[s, i] = np.sqrt(p[i, i])
-        rec.cov[s] = p
+        _copy2(p, rec.cov[s])

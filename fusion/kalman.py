@@ -16,6 +16,15 @@ from fusion.error_model import process_noise, transition
 
 
 @numba.njit(cache=True)
+def _symmetrise_into(a, out):
+    """``out = (a + a^T) / 2`` (n, n), element by element."""
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (a[i, j] + a[j, i])
+
+
+@numba.njit(cache=True)
 def predict(x, p, fdt, gq, q_states, dt, n_nav) -> NDArray:
     """x, P through ``Phi`` (:func:`fusion.error_model.transition`) and the trapezoidal Q
     (:func:`fusion.error_model.process_noise`) plus the bias random walks, in place; returns Phi.
@@ -31,15 +40,27 @@ def predict(x, p, fdt, gq, q_states, dt, n_nav) -> NDArray:
     a = np.ascontiguousarray(phi[:n_nav, :n_nav])
     q_nav = process_noise(a, gq, dt)
     phi_nav = np.ascontiguousarray(phi[:n_nav])
-    x[:n_nav] = phi_nav @ x
+    # element loops rather than slice assignments: the same values, and numba compiles no
+    # shape-checking (with its error-message formatting) for each assignment
+    x_nav = phi_nav @ x
+    p_rows = phi_nav @ p
+    for i in range(n_nav):
+        x[i] = x_nav[i]
     tmp = p.copy()
-    tmp[:n_nav] = phi_nav @ p
+    for i in range(n_nav):
+        for j in range(n):
+            tmp[i, j] = p_rows[i, j]
+    p_cols = tmp @ phi_nav.T
     p_new = tmp.copy()
-    p_new[:, :n_nav] = tmp @ phi_nav.T
-    p_new[:n_nav, :n_nav] += 0.5 * (q_nav + q_nav.T)
+    for i in range(n):
+        for j in range(n_nav):
+            p_new[i, j] = p_cols[i, j]
+    for i in range(n_nav):
+        for j in range(n_nav):
+            p_new[i, j] += 0.5 * (q_nav[i, j] + q_nav[j, i])
     for i in range(n):
         p_new[i, i] += q_states[i] * dt
-    p[:, :] = 0.5 * (p_new + p_new.T)
+    _symmetrise_into(p_new, p)
     return phi
 
 
@@ -58,12 +79,18 @@ def update(x, p, z, h, r, cols, nu, s_sigma) -> float:
     hp = hc @ pc
     s = np.ascontiguousarray(hp[:, cols]) @ hc.T + r
     k = np.linalg.solve(s, hp).T
-    nu[:] = z - hc @ x[cols]
+    nu_new = z - hc @ x[cols]
+    for i in range(len(nu)):
+        nu[i] = nu_new[i]
     khc = k @ hc
     a = p - khc @ pc
     p_new = a - np.ascontiguousarray(a[:, cols]) @ khc.T + k @ r @ k.T
-    x += k @ nu
-    p[:, :] = 0.5 * (p_new + p_new.T)
+    dx = k @ nu
+    for i in range(len(x)):
+        x[i] += dx[i]
+    _symmetrise_into(p_new, p)
     for i in range(len(nu)):
         s_sigma[i] = np.sqrt(s[i, i])
-    return nu @ np.linalg.solve(s, nu)
+    # a one-column 2-D right-hand side: the same LAPACK call as a vector, one specialisation less
+    s_inv_nu = np.linalg.solve(s, np.ascontiguousarray(nu).reshape((len(nu), 1)))
+    return nu @ s_inv_nu[:, 0]

@@ -23,6 +23,10 @@ from fusion.states import LAYOUT_15, LAYOUT_33, Layout
 from fusion.strapdown import NavState
 from tests.reference_filter import measurement_reference
 
+#: stack() is compiled here too (see fusion.measurements.compiling)
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:First-class function type:numba.core.errors.NumbaExperimentalFeatureWarning"
+)
 BARO_33 = Layout(LAYOUT_33.blocks + ("baro_bias",))
 LEVER = np.array([12.0, 2.0, 0.5])
 #: central-difference steps per navigation state: rad, rad, m, m/s (3), rad (3). An attitude

@@ -20,8 +20,10 @@ module and its name in :data:`SOURCE_MODULES`.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -47,13 +49,19 @@ MEASUREMENTS = [name for m in SOURCES if m.GROUP == RECORDED_GROUP for name in m
 #: widest epoch data of a source
 DATA_WIDTH = 6
 
-# literal_unroll over this tuple of compiled functions makes numba warn that first-class
-# function types are experimental; the tuple is a constant unrolled at compile time, no function
-# value is ever passed at run time.
-warnings.filterwarnings(
-    "ignore", "First-class function type", category=NumbaExperimentalFeatureWarning
-)
 _KERNELS = tuple((m.residual, m.jacobian, m.noise, m.GROUP, m.ROWS) for m in SOURCES)
+
+
+@contextlib.contextmanager
+def compiling() -> Iterator[None]:
+    """Around a call that may compile :func:`stack`: literal_unroll over the tuple of compiled
+    functions makes numba warn that first-class function types are experimental; here the tuple
+    is a constant unrolled at compile time and no function value is passed at run time."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", "First-class function type", category=NumbaExperimentalFeatureWarning
+        )
+        yield
 
 
 class Aiding(NamedTuple):
@@ -176,7 +184,8 @@ def measurement_matrices(
     z, r = np.empty(len(MEASUREMENTS)), np.empty((len(MEASUREMENTS),) * 2)
     row0, n_rows = np.empty(len(SOURCES), dtype=np.int64), np.empty(len(SOURCES), dtype=np.int64)
     pt = point(0.0, 0.0, 0.0, np.zeros(3), np.zeros(3), np.zeros(3), lever_arm_b, layout)
-    _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out)
+    with compiling():
+        _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out)
     return out
 
 

@@ -29,7 +29,9 @@ def predict(pt: Point) -> NDArray:
     """The antenna's velocity predicted by the INS, (3,) m/s on (N, H, E)."""
     out = pt.vel.copy()
     if has_lever(pt):
-        out += pt.c_nb @ arm_rate(pt)
+        d_v = pt.c_nb @ arm_rate(pt)
+        for i in range(3):
+            out[i] += d_v[i]
     return out
 
 
