@@ -48,6 +48,12 @@ MAX_GYRO_RPS = math.radians(4000.0)
 #: m/s^2; 50 g, beyond the full scale of navigation and MEMS accelerometers alike
 MAX_ACCEL_MPS2 = 50.0 * STANDARD_GRAVITY
 
+#: a damaged log's sample is a spike when it is off the median of SPIKE_WINDOW samples by
+#: more than SPIKE_FACTOR robust sigmas (ROBUST_SIGMA per median absolute departure) and a floor
+SPIKE_WINDOW = 5
+SPIKE_FACTOR = 20.0
+ROBUST_SIGMA = 1.4826
+
 #: names quoted in a message: at most this many, each at most NAME_CHARS long
 LIST_NAMES, NAME_CHARS = 40, 60
 
@@ -224,6 +230,24 @@ def in_order(t: NDArray) -> NDArray:
             break
         keep[idx[spike]] = False
     return keep
+
+
+def spikes(value: NDArray, floor: float) -> NDArray:
+    """(n,) bool: the rows of ``value`` (n, k) off the median of their ``SPIKE_WINDOW``
+    neighbours by more than ``SPIKE_FACTOR`` robust sigmas of that departure and by more than
+    ``floor`` (the values' unit): a damaged byte read as a plausible but wrong
+    value. A ramp or a step stays (its median follows it); for damaged logs only, as a real
+    spike in an intact log is the sensor's."""
+    from scipy.ndimage import median_filter
+
+    value = np.asarray(value, dtype=float).reshape(len(value), -1)
+    if len(value) < SPIKE_WINDOW:
+        return np.zeros(len(value), bool)
+    local = median_filter(value, size=(SPIKE_WINDOW, 1), mode="nearest")
+    off = np.abs(value - local)
+    # the scatter about the local median: noise for a sensor, ~0 for a smooth track
+    scatter = ROBUST_SIGMA * np.median(off, axis=0)
+    return (off > np.maximum(SPIKE_FACTOR * scatter, floor)).any(axis=1)
 
 
 def is_unix_time(t: NDArray) -> bool:

@@ -72,6 +72,7 @@ from ingest.rawlog import (
     listing,
     quaternion_from_euler,
     read_bytes,
+    spikes,
 )
 from ingest.ulog_imu import US, read_imu
 from replay.errors import InputError
@@ -93,6 +94,12 @@ DEG_E7 = 1e-7  #: deg per unit of an integer PX4 latitude or longitude
 MM = 1e-3  #: m per mm (integer PX4 altitudes)
 #: a 3-D fix in PX4's fix_type
 FIX_3D = 3
+#: a logged attitude quaternion whose norm is further from 1 than this is not an attitude
+UNIT_QUATERNION_TOLERANCE = 1e-3
+#: m, m/s: the least departure of a damaged log's position or velocity from its neighbours
+#: that makes it a spike (:func:`ingest.rawlog.spikes`)
+SPIKE_FLOOR_M = 50.0
+SPIKE_FLOOR_MPS = 5.0
 
 _ULOG_TOPICS = [
     "vehicle_imu",
@@ -298,7 +305,7 @@ def read_ulog(path: str | Path) -> RawLog:
         )
     gyro, accel, imu_info = read_imu(tp, warnings)
     gnss, gnss_info, utc_offset = _ulog_gnss(tp, warnings)
-    ref_pos, ref_vel, ref_att, ref_info = _ulog_reference(tp, gnss_info)
+    ref_pos, ref_vel, ref_att, ref_info = _ulog_reference(tp, gnss_info, warnings)
     baro = None
     if tp.first("vehicle_air_data") and tp.has("vehicle_air_data", "baro_alt_meter"):
         baro = (
@@ -406,6 +413,12 @@ def _ulog_gnss(tp: _Topics, warnings: list[str]) -> tuple[tuple, dict, float | N
     sig_vel = accuracy("s_variance_m_s", DEFAULT_SIGMA_VEL_MPS)
     sel = np.flatnonzero(good)
     sel = sel[increasing(t[sel])]
+    if tp.damaged:
+        north_east = _metres(np.radians(lat[sel]), np.radians(lon[sel]))
+        sel = sel[
+            _spike_free(tp, f"GNSS fixes of {topic}", [(north_east, SPIKE_FLOOR_M),
+                        (h[sel], SPIKE_FLOOR_M), (v_ned[sel], SPIKE_FLOOR_MPS)], warnings)
+        ]  # fmt: skip
     gnss = gnss_arrays(
         tp.path, f"topic {topic}", t[sel], lat[sel], lon[sel], h[sel], v_ned[sel],
         sig_h[sel], sig_v[sel], sig_vel[sel],
@@ -431,7 +444,7 @@ def _ulog_gnss(tp: _Topics, warnings: list[str]) -> tuple[tuple, dict, float | N
 # the autopilot's estimate
 
 
-def _ulog_reference(tp: _Topics, gnss_info: dict):
+def _ulog_reference(tp: _Topics, gnss_info: dict, warnings: list[str]):
     """Reference position, velocity and attitude from the autopilot's estimate, if logged."""
     shift = gnss_info["geoid_separation_m"] or 0.0  # MSL -> ellipsoid, when the GNSS has both
     ref_pos = ref_vel = ref_att = None
@@ -471,9 +484,38 @@ def _ulog_reference(tp: _Topics, gnss_info: dict):
     att = tp.first("vehicle_attitude")
     if att and tp.has(att, "q[0]"):
         q = tp.vec(att, "q", 4)
-        ok = np.linalg.norm(q, axis=1) > 0.5  # an unset quaternion is all zero
+        # an unset quaternion is all zero; PX4 publishes unit ones, so any other is damage
+        ok = np.abs(np.linalg.norm(q, axis=1) - 1.0) < UNIT_QUATERNION_TOLERANCE
         # The quaternion rotates body forward-right-down to north-east-down: its yaw, pitch
         # and roll are our heading, pitch and roll unchanged (see ingest.frames).
         ref_att = (tp.col(att, "timestamp")[ok] * US, q[ok])
         info["attitude"] = "vehicle_attitude q"
+    if tp.damaged and ref_pos is not None:
+        t, la, lo, hh = ref_pos
+        keep = _spike_free(tp, "reference positions", [(_metres(la, lo), SPIKE_FLOOR_M),
+                           (hh, SPIKE_FLOOR_M)], warnings)  # fmt: skip
+        ref_pos = (t[keep], la[keep], lo[keep], hh[keep])
+    if tp.damaged and ref_vel is not None:
+        keep = _spike_free(tp, "reference velocities", [(ref_vel[1], SPIKE_FLOOR_MPS)], warnings)
+        ref_vel = (ref_vel[0][keep], ref_vel[1][keep])
     return ref_pos, ref_vel, ref_att, info
+
+
+def _metres(lat: NDArray, lon: NDArray) -> NDArray:
+    """(n, 2) north and east m of positions (rad) from their first, on PX4's sphere: a local
+    scale for telling spikes, not a projection."""
+    if not len(lat):
+        return np.zeros((0, 2))
+    d_lon = np.unwrap(lon) - lon[0]
+    return np.column_stack([lat - lat[0], d_lon * np.cos(lat[0])]) * PX4_EARTH_RADIUS_M
+
+
+def _spike_free(tp: _Topics, what: str, series: list[tuple[NDArray, float]], warnings) -> NDArray:
+    """(n,) bool: the samples of a damaged log that are a spike (:func:`ingest.rawlog.spikes`)
+    in none of ``series`` (values, floor), each (n,) or (n, k); the dropped are warned about."""
+    bad = np.zeros(len(series[0][0]), bool)
+    for values, floor in series:
+        bad |= spikes(values, floor)
+    if bad.any():
+        warnings.append(f"{tp.path}: dropped {int(bad.sum())} {what} with damaged values.")
+    return ~bad

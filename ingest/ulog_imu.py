@@ -26,6 +26,7 @@ from ingest.rawlog import (
     ImuSamples,
     in_order,
     listing,
+    spikes,
 )
 from replay.errors import InputError
 
@@ -40,6 +41,10 @@ RELATIVE_TIMESTAMP_INVALID = 2**31 - 1
 MIN_COVERAGE = 0.9
 #: Hz; an IMU logged slower than this cannot drive a strapdown integration
 MIN_IMU_RATE_HZ = 20.0
+#: rad/s, m/s^2: the least departure of a damaged log's IMU sample from its neighbours that
+#: makes it a spike (:func:`ingest.rawlog.spikes`)
+SPIKE_FLOOR_RPS = 0.05
+SPIKE_FLOOR_MPS2 = 1.0
 
 
 @dataclass
@@ -129,12 +134,19 @@ def _selected_gyro(tp: _Topics) -> int:
 
 
 def _without_damage(tp: _Topics, use: _ImuCandidate, warnings: list[str]) -> _ImuCandidate:
-    """In a damaged log: each triad without the samples whose time is out of order or whose
-    value is beyond any sensor's full scale (garbage read as data)."""
+    """In a damaged log: each triad without the samples whose time is out of order, whose
+    value is beyond any sensor's full scale, or a lone spike (:func:`ingest.rawlog.spikes`):
+    garbage read as data."""
     out = []
-    for name, s, limit in (("gyro", use.gyro, MAX_GYRO_RPS), ("accel", use.accel, MAX_ACCEL_MPS2)):
+    triads = (
+        ("gyro", use.gyro, MAX_GYRO_RPS, SPIKE_FLOOR_RPS),
+        ("accel", use.accel, MAX_ACCEL_MPS2, SPIKE_FLOOR_MPS2),
+    )
+    for name, s, limit, floor in triads:
+        finite = np.where(np.isfinite(s.value), s.value, 0.0)
         keep = in_order(s.t) & np.isfinite(s.value).all(axis=1)
-        keep &= np.linalg.norm(np.where(np.isfinite(s.value), s.value, 0.0), axis=1) <= limit
+        keep &= np.linalg.norm(finite, axis=1) <= limit
+        keep &= ~spikes(finite, floor)
         if (~keep).any():
             warnings.append(
                 f"{tp.path}: dropped {int((~keep).sum())} {name} samples of {use.label} with "

@@ -230,6 +230,40 @@ def test_damaged_log(traj, tmp_path, capsys, seed):
     replay(tmp_path / "damaged.ulg", tmp_path, capsys)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_damaged_values_are_dropped(traj, tmp_path, seed):
+    """What a damaged log keeps is the intact log's to within the spike floors: no GNSS
+    velocity 60 m/s off (one such fix turned a replay's heading by 80 deg), no reference
+    position 1e12 rad off; and at most 5 % of the fixes read are dropped as spikes."""
+    from ingest.ulog import SPIKE_FLOOR_M, SPIKE_FLOOR_MPS
+
+    synthetic_log(tmp_path / "whole.ulg", window=(400.0, 460.0), traj=traj)
+    data = bytearray((tmp_path / "whole.ulg").read_bytes())
+    rng = np.random.default_rng(seed)
+    for k in rng.integers(2000, len(data), 200):
+        data[k] = int(rng.integers(0, 256))
+    (tmp_path / "damaged.ulg").write_bytes(bytes(data))
+    intact, damaged = read_ulog(tmp_path / "whole.ulg"), read_ulog(tmp_path / "damaged.ulg")
+
+    def common(t_a, t_b):
+        k = np.clip(np.searchsorted(t_a, t_b), 0, len(t_a) - 1)
+        same = t_a[k] == t_b
+        return k[same], same
+
+    k, same = common(intact.gnss_t, damaged.gnss_t)
+    spiky = [w for w in damaged.warnings if "GNSS fixes of" in w and "damaged values" in w]
+    dropped = int(spiky[0].split("dropped ")[1].split()[0]) if spiky else 0
+    assert dropped <= 0.05 * len(damaged.gnss_t)  # the rest is lost to the damage itself
+    d_v = np.abs(damaged.gnss_v[same] - intact.gnss_v[k])
+    assert d_v.max() < SPIKE_FLOOR_MPS
+    m, _ = earth.principal_radii(intact.gnss_lat[k])
+    assert np.max(np.abs(damaged.gnss_lat[same] - intact.gnss_lat[k]) * m) < SPIKE_FLOOR_M
+    t_i, t_d = intact.ref_pos[0], damaged.ref_pos[0]
+    k, same = common(t_i, t_d)
+    assert np.max(np.abs(damaged.ref_pos[1][same] - intact.ref_pos[1][k])) * 6.4e6 < SPIKE_FLOOR_M
+    assert np.max(np.abs(damaged.ref_pos[3][same] - intact.ref_pos[3][k])) < SPIKE_FLOOR_M
+
+
 def test_several_imu_instances_the_selected_one_is_used(traj, tmp_path):
     """Three vehicle_imu instances; sensor_selection names the last (the others read 1 % high):
     its increments are the motion's, and the warning says which one was used."""
