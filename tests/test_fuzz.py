@@ -2,13 +2,21 @@
 clear InputError (one paragraph), never another exception; and what the reader promises
 (sorting, segments, the antimeridian and the poles) holds for any table.
 
-Hypothesis-driven with bounded examples, so the whole file runs in seconds.
+The readers are fuzzed with hypothesis (bounded examples, derandomised: seconds). The
+commands are fuzzed end to end (``@pytest.mark.slow``): 500 seeded cases of
+:mod:`tests.fuzz_inputs` (bad CSVs, profiles, column maps, sweep specs, command lines and
+ULogs), each run in-process through ``replay.cli.main`` in a folder of its own, and none may end
+in a traceback, leave a file that is not a declared output (or any output on failure), modify
+its input, accept a value that must be refused, or exit 0 with a non-finite figure printed.
+Reproduce one case by hand with ``python -m tests.fuzz_inputs CASE-ID FOLDER``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import traceback
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -27,18 +35,22 @@ from ingest.telemetry import (
     read_telemetry,
 )
 from ingest.ulog import log_to_streams, read_imu_csv, read_ulog
+from replay.cli import main
 from replay.errors import InputError
-from tests.conftest import ROOT, synthetic_flight
+from tests import fuzz_inputs
+from tests.conftest import BUNDLED, ROOT, synthetic_flight
 from tests.fixtures_ulog import imu_csv_from_log, synthetic_log
 
 FUZZ = settings(
     max_examples=120,
     deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 PROPERTY = settings(
     max_examples=40,
     deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 
@@ -214,6 +226,7 @@ def small_logs(tmp_path_factory):
 @settings(
     max_examples=60,
     deadline=None,
+    derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(data=st.data())
@@ -334,3 +347,152 @@ def test_property_breaks_are_exactly_the_long_gaps(tmp_path, gaps):
     np.testing.assert_array_equal(tel.breaks, expected)
     with pytest.raises(InputError) if expected.size else contextlib.nullcontext():
         read_telemetry(path)  # without split a long gap stays an error
+
+
+# ---------------------------------------------------------------------------------------------
+# the commands, end to end (slow): 500 seeded cases of tests/fuzz_inputs.py
+
+#: cases that fail for a known bug in a file this suite's owner may not change: id -> reason
+_FOLDER_PROFILE = (
+    "IsADirectoryError: --imu/--data-imu naming a folder (ingest/imu.py load_profile: "
+    "path.exists() holds for a folder)"
+)
+_NAN_TRUTH = (
+    "a real log's instrument errors have no truth: the run's table prints '+nan' in the truth "
+    "column (recordings/report.py summary_rows formats r.truth with +.4g)"
+)
+KNOWN: dict[str, str] = {
+    **dict.fromkeys(["cli-037", "cli-090", "cli-100"], _FOLDER_PROFILE),
+    **dict.fromkeys(
+        [f"ulog-{i:03d}" for i in (1, 4, 8, 13, 15, 16, 23, 24, 25, 42, 49, 52, 55)], _NAN_TRUTH
+    ),
+}
+
+
+def invoke(argv: list[str], capsys) -> tuple[int | None, str, str]:
+    """``replay.cli.main(argv)`` in this process: (exit status or None for an escaped
+    exception, stdout, stderr with the traceback of an escaped exception appended)."""
+    escaped = ""
+    try:
+        rc = main(list(argv))
+    except SystemExit as exc:  # argparse's usage errors
+        rc = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    except Exception:
+        rc, escaped = None, traceback.format_exc()
+    out, err = capsys.readouterr()
+    return rc, out, err + escaped
+
+
+def _files(folder: Path) -> dict[str, tuple[int, int]]:
+    return {
+        p.relative_to(folder).as_posix(): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in folder.rglob("*")
+        if p.is_file()
+    }
+
+
+def _matches(name: str, patterns: list[str]) -> bool:
+    return any(Path(name).match(p) and name.count("/") == p.count("/") for p in patterns)
+
+
+def problems_of(built: fuzz_inputs.Built, folder: Path, capsys) -> list[str]:
+    """Run one built case in ``folder`` (the working directory) and say what went wrong."""
+    before = _files(folder)
+    dirs_before = {p for p in folder.rglob("*") if p.is_dir()}
+    rc, out, err = invoke(built.argv, capsys)
+    text = out + err
+    after = _files(folder)
+    found = []
+    if rc is None or "Traceback" in text:
+        last = [ln for ln in text.strip().splitlines() if ln.strip()][-1:]
+        found.append(f"traceback: {last[0] if last else '?'}")
+    elif rc not in built.allowed:
+        found.append(f"exit status {rc}")
+    if rc == 0 and built.refuse:
+        found.append("exit 0 although the case holds a value that must be refused")
+    if rc == 2 and "replay: " not in err and "error:" not in err:
+        found.append("exit 2 without a message")
+    new = sorted(set(after) - set(before))
+    hidden = [n for n in new if Path(n).name.startswith(".") or n.endswith(".tmp")]
+    if hidden:
+        found.append(f"temporary files left: {hidden}")
+    stray = [n for n in new if not _matches(n, built.outputs + built.byproducts)]
+    if stray and not hidden:
+        found.append(f"undeclared files written: {stray}")
+    if rc == 2 and any(_matches(n, built.outputs) for n in new):
+        found.append(f"output left on failure: {[n for n in new if _matches(n, built.outputs)]}")
+    if rc == 0 and built.argv[:1] in (["ingest"], ["run"]) and not new:
+        found.append("exit 0 without an output")
+    changed = [n for n, stamp in before.items() if after.get(n) != stamp]
+    if changed:
+        found.append(f"inputs modified or removed: {changed}")
+    new_dirs = {p for p in folder.rglob("*") if p.is_dir()} - dirs_before
+    if new_dirs and rc != 0:
+        found.append(f"folders created on failure: {sorted(map(str, new_dirs))}")
+    bad = fuzz_inputs.non_finite(text) if rc == 0 else []
+    if bad:
+        found.append(f"exit 0 with a non-finite figure: {bad[0][:160]}")
+    return found
+
+
+@pytest.fixture(scope="session")
+def fuzz_bases(tmp_path_factory) -> fuzz_inputs.Bases:
+    if not BUNDLED.exists():
+        pytest.skip("il96.csv is not generated yet")
+    return fuzz_inputs.make_bases(tmp_path_factory.mktemp("fuzzbase"), BUNDLED, main)
+
+
+@pytest.fixture
+def in_folder(tmp_path, monkeypatch) -> Path:
+    """A case's own folder as the working directory (relative default outputs land in it)."""
+    folder = tmp_path / "case"
+    folder.mkdir()
+    monkeypatch.chdir(folder)
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", fuzz_inputs.CONTROLS)
+def test_fuzz_controls_succeed(name, fuzz_bases, in_folder, capsys):
+    """The unmutated base of each kind exits 0 with its output: the mutants' failures are
+    theirs, not a broken base's."""
+    built = fuzz_inputs.build_control(name, fuzz_bases, in_folder)
+    rc, out, err = invoke(built.argv, capsys)
+    assert rc == 0, err[-2000:]
+    assert all(any(in_folder.glob(p)) for p in built.outputs)
+
+
+@pytest.mark.slow
+def test_fuzz_cases_are_reproducible(fuzz_bases, tmp_path):
+    """The same case writes the same bytes and command line (fixed seeds everywhere)."""
+    for case in fuzz_inputs.all_cases()[::25]:
+        folders = [tmp_path / f"{case.id}-{k}" for k in range(2)]
+        built = []
+        for f in folders:
+            f.mkdir()
+            built.append(fuzz_inputs.build(case, fuzz_bases, f))
+        assert built[0].argv == built[1].argv, case.id
+        assert _files_bytes(folders[0]) == _files_bytes(folders[1]), case.id
+
+
+def _files_bytes(folder: Path) -> dict[str, bytes]:
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()
+    }
+
+
+def _case_param(case: fuzz_inputs.Case):
+    marks = ()
+    if case.id in KNOWN:
+        marks = (pytest.mark.xfail(strict=True, reason=KNOWN[case.id]),)
+    return pytest.param(case, id=case.id, marks=marks)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [_case_param(c) for c in fuzz_inputs.all_cases()])
+def test_fuzz_command(case, fuzz_bases, in_folder, capsys):
+    built = fuzz_inputs.build(case, fuzz_bases, in_folder)
+    found = problems_of(built, in_folder, capsys)
+    assert not found, f"{case.id}: replay {' '.join(built.argv)} ({', '.join(built.note)}): " + (
+        "; ".join(found)
+    )
