@@ -443,10 +443,12 @@ def reconstruct(
     rec.used |= {a: _floor(a) for a in _ATTITUDE if a in rec.used}
     fitter = _Fitter(tel, ch, rec.used, v_n, inactive, lower)
     smooth = fitter.smoothness(noise)
-    for _ in range(JUMP_PASSES):
-        if not fitter.jumps({k: s.cutoff_s for k, s in smooth.items()}):
+    first_cutoffs = {k: s.cutoff_s for k, s in smooth.items()}
+    for _ in range(JUMP_PASSES):  # at the first cut-offs: the jumps move them little
+        if not fitter.jumps(first_cutoffs):
             break
-        smooth = fitter.smoothness(noise)
+    if fitter.masks_changed:
+        smooth = fitter.smoothness(noise)  # chosen again without the jumps
     _refuse_if_masked_out(tel, ch)
     cutoffs = {k: s.cutoff_s for k, s in smooth.items()}
     fits = fitter.channels(cutoffs)
