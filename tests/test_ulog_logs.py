@@ -218,16 +218,23 @@ def test_truncated_log(traj, tmp_path, capsys, share):
         assert code == 0, err
 
 
+def damaged_copy(path: Path, seed: int, count: int) -> Path:
+    """``path`` with ``count`` bytes overwritten at random (seeded) after the definitions, as
+    ``damaged.ulg`` beside it."""
+    data = bytearray(path.read_bytes())
+    rng = np.random.default_rng(seed)
+    for k in rng.integers(2000, len(data), count):
+        data[k] = int(rng.integers(0, 256))
+    out = path.with_name("damaged.ulg")
+    out.write_bytes(bytes(data))
+    return out
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_damaged_log(traj, tmp_path, capsys, seed):
-    """Bytes overwritten at random (seeded) after the definitions: exit 0 or one paragraph."""
+    """Bytes overwritten at random: exit 0 or one paragraph."""
     synthetic_log(tmp_path / "whole.ulg", window=(400.0, 440.0), traj=traj)
-    data = bytearray((tmp_path / "whole.ulg").read_bytes())
-    rng = np.random.default_rng(seed)
-    for k in rng.integers(2000, len(data), 100):
-        data[k] = int(rng.integers(0, 256))
-    (tmp_path / "damaged.ulg").write_bytes(bytes(data))
-    replay(tmp_path / "damaged.ulg", tmp_path, capsys)
+    replay(damaged_copy(tmp_path / "whole.ulg", seed, 100), tmp_path, capsys)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
@@ -238,12 +245,8 @@ def test_damaged_values_are_dropped(traj, tmp_path, seed):
     from ingest.ulog import SPIKE_FLOOR_M, SPIKE_FLOOR_MPS
 
     synthetic_log(tmp_path / "whole.ulg", window=(400.0, 460.0), traj=traj)
-    data = bytearray((tmp_path / "whole.ulg").read_bytes())
-    rng = np.random.default_rng(seed)
-    for k in rng.integers(2000, len(data), 200):
-        data[k] = int(rng.integers(0, 256))
-    (tmp_path / "damaged.ulg").write_bytes(bytes(data))
-    intact, damaged = read_ulog(tmp_path / "whole.ulg"), read_ulog(tmp_path / "damaged.ulg")
+    intact = read_ulog(tmp_path / "whole.ulg")
+    damaged = read_ulog(damaged_copy(tmp_path / "whole.ulg", seed, 200))
 
     def common(t_a, t_b):
         k = np.clip(np.searchsorted(t_a, t_b), 0, len(t_a) - 1)
