@@ -96,6 +96,19 @@ def test_px4_events_sample_replays(tmp_path, capsys):
     assert run["utc_start_unix_s"] == pytest.approx(run["t0_in_file_s"], abs=1e-3)
 
 
+@needs_shared
+def test_px4_events_sample_ingests_to_mcap_with_its_utc_start(tmp_path, capsys):
+    from ingest.mcap_io import read_mcap
+
+    mcap = tmp_path / "events.mcap"
+    assert main(["ingest", str(EVENTS), "-o", str(mcap), "--quiet"]) == 0
+    capsys.readouterr()
+    run = read_mcap(mcap).metadata["run"]
+    assert run["format"] == "ulog" and run["utc_start"].startswith("2024-03-18T14:49")
+    code, err, _ = replay(mcap, tmp_path, capsys)
+    assert code == 0, err
+
+
 # ---------------------------------------------------------------------------------------------
 # the stationary test and gyrocompassing on their own
 
