@@ -19,9 +19,11 @@ vertical rate. Written here, not imported (``traffic`` cannot be installed besid
   elsewhere and their distances match the ground speed; the recorded heading when it is far
   from both the track and the bearing). Positions are never dropped: when they are the channel
   that disagrees with everything, nothing consistent remains and the input is refused.
-* **Jumps** (positions or velocities off the motion for one sample or several) are found
-  after a first fit, from its residuals (:mod:`ingest.reconstruction`), since only a fit
-  tells how far a sample lies from the motion the others describe.
+* **Stale velocity.** A velocity message held bit for bit while the kept positions leave its
+  straight line by more than the noise and ``STALE_ACCEL_MPS2`` explain.
+* **Jumps** (positions off the motion for one sample or a few): against the path the velocity
+  integrates to, before any fit (:func:`offset_jumps`); what is left is found from the
+  residuals of a first fit (:mod:`ingest.reconstruction`).
 
 Every mask is reported by channel, kind and time range (:class:`Masked`).
 """
@@ -59,6 +61,9 @@ TURN_ALLOWANCE_RPS = 1.5 * FACTORS["deg"]
 CLIMB_ALLOWANCE_MPS = 500.0 * FACTORS["ft/min"]
 #: noise sigmas added to every tolerance (a test is about the motion, not the noise)
 NOISE_SIGMAS = 4.0
+#: a displacement's bearing counts once it is this many times its noise (then it is known to
+#: a tenth of a radian)
+BEARING_NOISE_MULTIPLE = 10.0
 #: heading vs track: crab and magnetic variation stay inside (as ingest.telemetry checks)
 HEADING_ALLOWANCE_RAD = math.radians(30.0)
 #: pitch vs flight-path angle (angle of attack) and roll vs a coordinated turn's roll
@@ -183,6 +188,11 @@ def local_channels(
                     keep=keep)  # fmt: skip
 
 
+def integral(t: NDArray, x: NDArray) -> NDArray:
+    """Running integral of ``x(t)`` (n,) from ``t[0]`` by trapezoids, (n,)."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))])
+
+
 def _ranges(mask: NDArray) -> list[tuple[int, int]]:
     """(first, last) index of each run of True in ``mask``."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
@@ -225,7 +235,7 @@ def stale_repeats(
     if not held.any():
         return out
     if rate is not None:
-        moved = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+        moved = integral(t, rate)
     for a, b in _ranges(held):
         start = a - 1  # the first sample of the held value is a real one
         idx = np.arange(a, b + 1)
@@ -339,7 +349,7 @@ def offset_jumps(
 
     from ingest.noise import clipped_rms
 
-    moved = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+    moved = integral(t, rate)
     off = np.where(keep, y - moved, np.nan)
     half = OFFSET_WINDOW // 2
     if len(t) < OFFSET_WINDOW:
@@ -370,7 +380,7 @@ def _windows(ch: Channels, keep: NDArray) -> tuple[NDArray, NDArray]:
 
 def _mean(t: NDArray, x: NDArray, i: NDArray, j: NDArray) -> NDArray:
     """Time mean of ``x`` between samples ``i`` and ``j`` (trapezoids)."""
-    c = np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * np.diff(t))])
+    c = integral(t, x)
     return (c[j] - c[i]) / (t[j] - t[i])
 
 
@@ -387,7 +397,7 @@ def agreements(ch: Channels, sigma: dict[str, float]) -> list[Agreement]:
         gs = _mean(ch.t, ch.speed, i, j)
         ok = np.abs(dist - gs * dt) <= DISTANCE_SHARE * gs * dt + noise_h
         out.append(Agreement("ground speed", "positions", int(np.sum(~ok)), int(ok.size)))
-        moving = (gs > MOVING_SPEED_MPS) & (dist > 10.0 * noise_h)
+        moving = (gs > MOVING_SPEED_MPS) & (dist > BEARING_NOISE_MULTIPLE * noise_h)
         vn = _mean(ch.t, ch.speed * np.cos(ch.track), i, j)
         ve = _mean(ch.t, ch.speed * np.sin(ch.track), i, j)
         off = np.abs(wrap_pi(np.arctan2(de, dn) - np.arctan2(ve, vn)))
@@ -412,7 +422,9 @@ def _attitude_agreements(ch: Channels, keep_h: NDArray, noise_h: float) -> list[
     dt = ch.t[j] - ch.t[i]
     dn, de, dh = (ch.north[j] - ch.north[i], ch.east[j] - ch.east[i], ch.up[j] - ch.up[i])
     dist = np.hypot(dn, de)
-    moving = (dist / np.maximum(dt, 1e-9) > MOVING_SPEED_MPS) & (dist > 10.0 * noise_h)
+    moving = (dist / np.maximum(dt, 1e-9) > MOVING_SPEED_MPS) & (
+        dist > BEARING_NOISE_MULTIPLE * noise_h
+    )
     bearing = np.arctan2(de, dn)
     psi = np.unwrap(ch.euler[:, 0])
     heading = wrap_pi(0.5 * (psi[i] + psi[j]))
@@ -432,7 +444,7 @@ def _attitude_agreements(ch: Channels, keep_h: NDArray, noise_h: float) -> list[
     # the bearing's rate over consecutive windows gives the turn rate, hence a coordinated roll
     if i.size >= 3:
         turn = np.gradient(np.unwrap(bearing), 0.5 * (ch.t[i] + ch.t[j]))
-        roll = np.arctan(dist / dt * turn / earth.normal_gravity(0.0, 0.0))
+        roll = np.arctan(dist / dt * turn / STANDARD_GRAVITY)
         rec = _mean(ch.t, ch.euler[:, 2], i, j)
         bad = moving & (np.abs(rec - roll) > ROLL_ALLOWANCE_RAD)
         out.append(Agreement("roll", "positions", int(np.sum(bad)), int(np.sum(moving))))

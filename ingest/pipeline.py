@@ -15,11 +15,12 @@ import replay
 from fusion import earth
 from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS
+from ingest.attitude import derive_attitude
 from ingest.envelope import TRANSPORT, Envelope
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, Profile, draw_errors, load_profile
 from ingest.mcap_io import as_stored
-from ingest.reconstruction import Reconstruction, derive_attitude, reconstruct
+from ingest.reconstruction import Reconstruction, reconstruct
 from ingest.streams import ImuStream, Streams, TruthStream
 from ingest.trajectory import FitSettings, Trajectory
 

@@ -15,9 +15,9 @@ Between reading the telemetry and synthesising the IMU, every input goes through
    cut-off stays at the lower bound, so such data come through exactly as before the stage.
    Jumps are the samples (or velocity samples) that lie more than ``JUMP_SIGMAS`` sigmas from
    the fit of the others; they are masked and the fit repeated, at most ``JUMP_PASSES`` times.
-4. **Attitude** where absent (or dropped): coordinated flight from the smoothed motion (heading
-   from track, pitch from the flight-path angle, which leaves out the angle of attack, roll
-   from the turn rate), then the **envelope** figures and verdict (:mod:`ingest.envelope`).
+4. **Attitude** where absent (or dropped): coordinated flight from the smoothed motion
+   (:mod:`ingest.attitude`), then the **envelope** figures and verdict
+   (:mod:`ingest.envelope`).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from scipy.ndimage import maximum_filter1d
 
 from fusion import earth
 from fusion.units import FACTORS
+from ingest.attitude import ATTITUDE, complete_attitude
 from ingest.consistency import (
     STALE_SIGMAS,
     Channels,
@@ -75,15 +76,12 @@ JUMP_PASSES = 6
 CULPRIT_WINDOW = 5
 #: more than this share of the positions masked: nothing consistent remains
 MAX_MASKED_SHARE = 0.5
-#: below this ground speed the track is undefined and the derived heading is held (m/s)
-MIN_TRACK_SPEED_MPS = 2.0
 #: fit channel -> the consistency channel of its samples and of its velocity samples
 _MASKS = {
     "lat": ("latitude", "horizontal velocity"),
     "lon": ("longitude", "horizontal velocity"),
     "h": ("height", "vertical speed"),
 }
-_ATTITUDE = ("heading", "pitch", "roll")
 
 
 @dataclass
@@ -144,7 +142,7 @@ class Reconstruction:
         groups = (
             ("position", ("latitude", "longitude", "height"), "m", 1.0),
             ("velocity", ("v_north", "v_east", "v_up"), "m/s", 1.0),
-            ("attitude", _ATTITUDE, "deg", 1.0 / FACTORS["deg"]),
+            ("attitude", ATTITUDE, "deg", 1.0 / FACTORS["deg"]),
         )
         for label, names, unit, scale in groups:
             if names[0] in self.noise:
@@ -200,32 +198,6 @@ def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def derive_attitude(t: NDArray, traj: Trajectory) -> NDArray:
-    """Heading from track, pitch from flight-path angle, roll from a coordinated turn (rad).
-
-    Returns
-    -------
-    (n, 3) rad: heading in [0, 2 pi), pitch, roll
-    """
-    mo = traj.at(t)
-    gs = np.hypot(mo.v_n[:, 0], mo.v_n[:, 2])
-    track = np.arctan2(mo.v_n[:, 2], mo.v_n[:, 0])
-    moving = gs > MIN_TRACK_SPEED_MPS
-    if not moving.any():
-        track = np.zeros_like(track)
-    else:
-        idx = np.where(moving, np.arange(len(t)), 0)
-        np.maximum.accumulate(idx, out=idx)
-        idx[: np.argmax(moving)] = np.argmax(moving)  # before the first motion: first track
-        track = track[idx]
-    track = np.unwrap(track)
-    turn_rate = np.gradient(track, t)
-    g = earth.normal_gravity(mo.lat, mo.h)
-    pitch = np.arctan2(mo.v_n[:, 1], np.maximum(gs, MIN_TRACK_SPEED_MPS))
-    roll = np.where(moving, np.arctan(gs * turn_rate / g), 0.0)
-    return np.stack([np.mod(track, 2 * np.pi), pitch, roll], axis=-1)
-
-
 def estimate_noise(tel: Telemetry, ch: Channels, v_n: NDArray | None = None) -> dict[str, float]:
     """1-sigma of every channel the record has, from its kept samples (:mod:`ingest.noise`);
     ``v_n`` (n, 3) m/s is the velocity to estimate for (default: the recorded one)."""
@@ -240,7 +212,7 @@ def estimate_noise(tel: Telemetry, ch: Channels, v_n: NDArray | None = None) -> 
         out["v_up"] = difference_sigma(tel.t, v_n[:, 1], ch.keep["vertical speed"])
     if tel.euler is not None:
         angles = (np.unwrap(tel.euler[:, 0]), tel.euler[:, 1], tel.euler[:, 2])
-        for name, y in zip(_ATTITUDE, angles, strict=True):
+        for name, y in zip(ATTITUDE, angles, strict=True):
             out[name] = difference_sigma(tel.t, y)
     return out
 
@@ -253,7 +225,7 @@ def _priors(tel: Telemetry, settings: FitSettings) -> dict[str, float]:
     return (
         dict.fromkeys(("latitude", "longitude", "height"), pos)
         | dict.fromkeys(("v_north", "v_east", "v_up"), vel)
-        | dict.fromkeys(_ATTITUDE, att)
+        | dict.fromkeys(ATTITUDE, att)
     )
 
 
@@ -264,7 +236,7 @@ def _below_floor(sigma: float, name: str) -> bool:
 def _floor(name: str) -> float:
     """The recorder-class noise the fit never goes below (the defaults of FitSettings)."""
     s = FitSettings()
-    if name in _ATTITUDE:
+    if name in ATTITUDE:
         return s.sigma_att_rad
     return s.sigma_vel_mps if name.startswith("v_") else s.sigma_pos_m
 
@@ -440,7 +412,7 @@ def reconstruct(
     rec.used = {k: max(v if math.isfinite(v) else priors[k], _floor(k)) for k, v in noise.items()}
     # without derivative rows the sample weight cancels from a spline (only the cut-off
     # counts), so the attitude is fitted at the recorder floor, whatever its estimate
-    rec.used |= {a: _floor(a) for a in _ATTITUDE if a in rec.used}
+    rec.used |= {a: _floor(a) for a in ATTITUDE if a in rec.used}
     fitter = _Fitter(tel, ch, rec.used, v_n, inactive, lower)
     smooth = fitter.smoothness(noise)
     first_cutoffs = {k: s.cutoff_s for k, s in smooth.items()}
@@ -454,8 +426,11 @@ def reconstruct(
     fits = fitter.channels(cutoffs)
 
     position = fitter.splines(cutoffs)
-    euler, derived = _attitude(tel, ch, position, lower)
-    for a in _ATTITUDE:
+    derived = [a for a in ATTITUDE if tel.euler is None or a in ch.dropped]
+    zero = fit_spline(tel.t, np.zeros(len(tel.t)), _floor("roll"), lower)
+    provisional = Trajectory(**position, heading=zero, pitch=zero, roll=zero)
+    euler = complete_attitude(tel.t, tel.euler, derived, provisional)
+    for a in ATTITUDE:
         fits[a] = ChannelFit(_floor(a), lower)
         smooth[a] = Smoothness(lower, math.nan, "derived" if a in derived else "recorded")
     traj = Trajectory(**position, **_fit_attitude(tel, euler, v_n, fits))
@@ -474,27 +449,8 @@ def _fit_attitude(tel: Telemetry, euler: NDArray, v_n, fits) -> dict[str, BSplin
     return {
         a: fit_spline(tel.t, y, sig, fits[a].cutoff_s, keep=keep)
         for a, (y, sig, _, _, keep, _) in obs.items()
-        if a in _ATTITUDE
+        if a in ATTITUDE
     }
-
-
-def _attitude(tel, ch: Channels, position: dict[str, BSpline], lower_s: float):
-    """The recorded attitude, with what is absent or dropped derived from the motion.
-
-    Returns
-    -------
-    euler (n, 3) rad, and the names of the derived angles
-    """
-    derived = [a for a in _ATTITUDE if tel.euler is None or a in ch.dropped]
-    euler = np.zeros((len(tel.t), 3)) if tel.euler is None else tel.euler.copy()
-    if derived:
-        zero = fit_spline(tel.t, np.zeros(len(tel.t)), _floor("roll"), lower_s)
-        provisional = Trajectory(**position, heading=zero, pitch=zero, roll=zero)
-        coordinated = derive_attitude(tel.t, provisional)
-        for k, a in enumerate(_ATTITUDE):
-            if a in derived:
-                euler[:, k] = coordinated[:, k]
-    return euler, derived
 
 
 def _velocity(tel: Telemetry, ch: Channels, sigma: dict[str, float], lower_s: float):
@@ -540,7 +496,7 @@ def _position_rates(tel: Telemetry, ch: Channels, sigma: dict[str, float], lower
     fits = {
         name: ChannelFit(sigma[mask], lower_s, None, ch.keep[mask])
         for name, (mask, _) in _MASKS.items()
-    } | {a: ChannelFit(1.0, lower_s) for a in _ATTITUDE}
+    } | {a: ChannelFit(1.0, lower_s) for a in ATTITUDE}
     zeros = np.zeros((len(tel.t), 3))
     obs = channel_observations(tel.t, tel.lat, tel.lon, tel.h, zeros, None, fits)
     m, n = earth.principal_radii(tel.lat)
