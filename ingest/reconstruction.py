@@ -2,9 +2,12 @@
 
 Between reading the telemetry and synthesising the IMU, every input goes through four steps:
 
-1. **Consistency** (:mod:`ingest.consistency`): stale repeats masked, whole channels that
-   contradict the others dropped with a warning, the positions refused when they are the
-   channel that is wrong.
+1. **Consistency** (:mod:`ingest.consistency`): stale repeats of positions masked; whole
+   channels that contradict the others dropped with a warning (a dropped track or ground
+   speed leaves a velocity rebuilt from the other and the positions), the positions refused
+   when they are the channel that is wrong; stale velocity messages and position jumps
+   against the integrated velocity masked; recorded specific force and rate compared with
+   the motion.
 2. **Noise** (:mod:`ingest.noise`), per channel from the samples themselves (high-order
    differences, robust scale); a column map's ``[noise]`` is the prior used where the data
    cannot tell (too few evenly spaced samples). The fit never trusts a channel more than a
@@ -13,8 +16,9 @@ Between reading the telemetry and synthesising the IMU, every input goes through
    velocity) gets the cut-off its restricted likelihood prefers, within [``[noise] cutoff`` or
    3 s, 120 s]. A channel whose noise is below the recorder floor is recorder-clean: its
    cut-off stays at the lower bound, so such data come through exactly as before the stage.
-   Jumps are the samples (or velocity samples) that lie more than ``JUMP_SIGMAS`` sigmas from
-   the fit of the others; they are masked and the fit repeated, at most ``JUMP_PASSES`` times.
+   Jumps left are the samples (or velocity samples) more than ``JUMP_SIGMAS`` sigmas from the
+   fit of the others; they are masked and the fit repeated, at most ``JUMP_PASSES`` times, and
+   the cut-offs chosen again without them.
 4. **Attitude** where absent (or dropped): coordinated flight from the smoothed motion
    (:mod:`ingest.attitude`), then the **envelope** figures and verdict
    (:mod:`ingest.envelope`).
