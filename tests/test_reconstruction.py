@@ -192,7 +192,7 @@ def test_position_jumps_are_masked_and_named(tmp_path) -> None:
     assert rec.verdict == "inside"
 
 
-def test_positions_that_contradict_everything_are_refused(tmp_path) -> None:
+def test_positions_that_contradict_everything_are_refused(tmp_path, capsys) -> None:
     """Positions moving twice as far and at right angles to what ground speed, track and the
     recorded heading (which agree with each other) say: nothing consistent remains."""
     df = own_track()
@@ -206,6 +206,11 @@ def test_positions_that_contradict_everything_are_refused(tmp_path) -> None:
     tel = read_telemetry(path)
     with pytest.raises(InputError, match="positions contradict every other channel"):
         fit_motion(tel, FitSettings(), report_of(tel))
+    from replay.cli import main
+
+    out = tmp_path / "wrong.mcap"
+    assert main(["ingest", str(path), "-o", str(out)]) == 2  # one paragraph, no traceback
+    assert "nothing consistent remains" in capsys.readouterr().err and not out.exists()
 
 
 # ---------------------------------------------------------------------------------------------
