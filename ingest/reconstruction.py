@@ -80,6 +80,8 @@ JUMP_PASSES = 6
 CULPRIT_WINDOW = 5
 #: more than this share of the positions masked: nothing consistent remains
 MAX_MASKED_SHARE = 0.5
+#: recorded channels that are compared with the motion but never build it
+SENSOR_CHANNELS = ("specific force", "angular rate")
 #: fit channel -> the consistency channel of its samples and of its velocity samples
 _MASKS = {
     "lat": ("latitude", "horizontal velocity"),
@@ -115,8 +117,11 @@ class Reconstruction:
     def warnings(self) -> list[str]:
         """One sentence per dropped channel and one per masked channel and kind, with every
         masked time range (s since the first sample; the lines are in :meth:`metadata`)."""
-        out = [f"{why}: it is dropped and the motion comes from the others." for why in
-               self.dropped.values()]  # fmt: skip
+        out = [
+            f"{why}." if channel in SENSOR_CHANNELS
+            else f"{why}: it is dropped and the motion comes from the others."
+            for channel, why in self.dropped.items()
+        ]  # fmt: skip
         groups: dict[tuple[str, str], list[Masked]] = {}
         for m in self.masked:
             groups.setdefault((m.channel, m.kind), []).append(m)
@@ -519,13 +524,15 @@ def _check_sensors(tel: Telemetry, traj: Trajectory, rec: Reconstruction) -> Non
     if tel.f_b is None and tel.w_b is None:
         return
     f_b, w_b = traj.at(tel.t).sensed()
-    recorded = {"specific force": tel.f_b, "angular rate": tel.w_b}
-    for a in sensor_agreements(tel.t, recorded, {"specific force": f_b, "angular rate": w_b}):
+    recorded = dict(zip(SENSOR_CHANNELS, (tel.f_b, tel.w_b), strict=True))
+    fitted = dict(zip(SENSOR_CHANNELS, (f_b, w_b), strict=True))
+    for a in sensor_agreements(tel.t, recorded, fitted):
         if not a.agrees:
             rec.dropped[a.channel] = (
                 f"the recorded {a.channel} contradicts the motion of the positions in "
                 f"{a.failed} of {a.windows} windows of {AGREEMENT_WINDOW_S:.0f} s "
-                f"({100 * a.share:.0f} %: an axis, sign or unit?); it is only compared, never used"
+                f"({100 * a.share:.0f} %: an axis, sign or unit?); it is only compared with the "
+                "motion, never used to build it"
             )
 
 

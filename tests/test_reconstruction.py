@@ -192,6 +192,26 @@ def test_position_jumps_are_masked_and_named(tmp_path) -> None:
     assert rec.verdict == "inside"
 
 
+def test_contradicting_heading_is_dropped_and_derived(tmp_path) -> None:
+    """A recorded attitude whose heading is 90 deg off both the track and the positions'
+    bearing (a magnetic/true or axis mix-up): the heading is dropped and derived from the
+    track; pitch and roll, which agree, are kept."""
+    truth = synthetic_flight(duration=1200.0, stationary=0.0)
+    truth = truth[truth.time_s >= 300.0].reset_index(drop=True)
+    df = own_track().assign(
+        heading_deg=(truth.heading_deg + 90.0) % 360.0,
+        pitch_deg=truth.pitch_deg,
+        roll_deg=truth.roll_deg,
+    )
+    tel, traj, report = reconstructed(df, tmp_path, "bad_heading.csv")
+    rec = report.reconstruction
+    assert list(rec.dropped) == ["heading"] and rec.derived_attitude == ("heading",)
+    psi = traj.at(tel.t).euler[:, 0]
+    off = np.degrees(np.angle(np.exp(1j * (psi - np.radians(truth.heading_deg)))))
+    assert np.max(np.abs(off)) < 2.0  # the track's direction, not the recorded heading
+    assert rec.verdict == "inside"
+
+
 def test_positions_that_contradict_everything_are_refused(tmp_path, capsys) -> None:
     """Positions moving twice as far and at right angles to what ground speed, track and the
     recorded heading (which agree with each other) say: nothing consistent remains."""
