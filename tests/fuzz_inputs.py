@@ -57,6 +57,11 @@ def non_finite(text: str) -> list[str]:
     return [line.strip() for line in text.splitlines() if NON_FINITE.search(line)]
 
 
+#: the valid durations the generators give, in seconds (the expected windows are computed from
+#: these, not by the parser under test)
+SECONDS = {"30s": 30.0, "1 min": 60.0, "20": 20.0, "1s": 1.0, "2s": 2.0, "5s": 5.0, "60s": 60.0}
+
+
 def all_cases() -> list[Case]:
     return [Case(kind, i) for kind in KINDS for i in range(COUNTS[kind])]
 
@@ -711,6 +716,14 @@ def build_cli(case: Case, bases: Bases, folder: Path) -> Built:
         weights=[40, 15, 8, 12, 5, 5, 5, 5, 3],
     )[0]  # fmt: skip
     n = rng.randint(1, 3)
+    if command == "run" and rng.random() < 0.25:  # a valid experiment: the summary must match
+        src = _copy(bases.air_mcap, folder)
+        argv = ["--outage", rng.choice(["30s", "1 min", "20"])]
+        argv += ["--outage-start", rng.choice(["50", "100", "150.5", "200"])]
+        argv += rng.choice(
+            [[], ["--states", "15"], ["--open-loop"], ["--baro"], ["--smooth"], ["--compare"]]
+        )
+        return Built(["run", src, *argv, "-o", "out.rrd", "--quiet"], ["out.rrd"], note=["run"])
     if command == "run":
         src = _copy(bases.air_mcap, folder)
         argv, refuse = _options(rng, RUN_OPTIONS, n, must_refuse=rng.random() < 0.8)

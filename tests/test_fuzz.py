@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import traceback
 from pathlib import Path
 
@@ -429,9 +430,30 @@ def problems_of(built: fuzz_inputs.Built, folder: Path, capsys) -> list[str]:
     new_dirs = {p for p in folder.rglob("*") if p.is_dir()} - dirs_before
     if new_dirs and rc != 0:
         found.append(f"folders created on failure: {sorted(map(str, new_dirs))}")
+    if rc == 0 and built.argv[:1] == ["run"]:
+        found += _outage_problems(built.argv, text)
     bad = fuzz_inputs.non_finite(text) if rc == 0 else []
     if bad:
         found.append(f"exit 0 with a non-finite figure: {bad[0][:160]}")
+    return found
+
+
+def _outage_problems(argv: list[str], text: str) -> list[str]:
+    """A run's summary describes the experiment asked: one row per --outage, of its length,
+    at its --outage-start when one was given (else anywhere: centred by the tool)."""
+    given = list(zip(argv, argv[1:], strict=False))
+    lengths = [fuzz_inputs.SECONDS[v] for f, v in given if f == "--outage"]
+    starts = [float(v) for f, v in given if f == "--outage-start"]
+    found_rows = re.findall(r"outage (\S+)-(\S+) s: radial error", text)
+    # distinct windows: the smoother's and the variants' tables repeat the run's rows
+    rows = list(dict.fromkeys((float(a), float(b)) for a, b in found_rows))
+    if len(rows) != len(lengths):
+        return [f"{len(lengths)} outage(s) asked, {len(rows)} in the summary"]
+    found = []
+    for k, ((a, b), length) in enumerate(zip(rows, lengths, strict=True)):
+        if abs(b - a - length) > 1.0 or (k < len(starts) and abs(a - starts[k]) > 0.5):
+            start = starts[k] if k < len(starts) else "default"
+            found.append(f"outage {length:g} s at {start} asked, {a:g}-{b:g} s in the summary")
     return found
 
 
