@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import math
 import re
+import sys
 import traceback
 from pathlib import Path
 
@@ -518,3 +519,49 @@ def test_fuzz_command(case, fuzz_bases, in_folder, capsys):
     assert not found, f"{case.id}: replay {' '.join(built.argv)} ({', '.join(built.note)}): " + (
         "; ".join(found)
     )
+
+
+@pytest.mark.parametrize(
+    ("behaviour", "fragment"),
+    [
+        ("raise", "traceback: ZeroDivisionError"),
+        ("tmp", "temporary files left"),
+        ("stray", "undeclared files written"),
+        ("partial", "output left on failure"),
+        ("nan", "non-finite figure"),
+        ("accept", "must be refused"),
+        ("touch", "inputs modified"),
+        ("status", "exit status 3"),
+        ("outage", "outage 30 s at 100.0 asked, 90-120 s"),
+    ],
+)
+def test_fuzz_checks_can_fail(behaviour, fragment, in_folder, capsys, monkeypatch):
+    """The checks of :func:`problems_of` against a stand-in command that misbehaves once each
+    way: a check that cannot fail would pass every case."""
+
+    def command(argv: list[str]) -> int:
+        if behaviour == "raise":
+            return 1 // 0
+        if behaviour == "tmp":
+            Path(".out.rrd.123.tmp").write_bytes(b"partial")
+        if behaviour == "stray":
+            Path("elsewhere.mcap").write_bytes(b"x")
+        if behaviour == "partial":
+            Path("out.rrd").write_bytes(b"half")
+            print("replay: bad input.", file=sys.stderr)
+            return 2
+        if behaviour == "nan":
+            print("│ radial error │ nan m │", file=sys.stderr)
+        if behaviour == "touch":
+            Path("in.csv").write_text("changed")
+        if behaviour == "outage":
+            print("│ outage 90-120 s: radial error at end │ 1.0 m │", file=sys.stderr)
+        Path("out.rrd").write_bytes(b"whole")
+        return 3 if behaviour == "status" else 0
+
+    monkeypatch.setattr(sys.modules[__name__], "main", command)
+    (in_folder / "in.csv").write_text("time_s\n")
+    argv = ["run", "in.csv", "--outage", "30s", "--outage-start", "100", "-o", "out.rrd"]
+    built = fuzz_inputs.Built(argv, ["out.rrd"], refuse=behaviour == "accept")
+    found = problems_of(built, in_folder, capsys)
+    assert any(fragment in f for f in found), found
