@@ -311,7 +311,7 @@ def parabola(path: Path, seed: int = 0, ramp: float = 3.0, plateau: float = 20.0
 
     ts = np.arange(0.0, starts[-1] + lead, 1.0)
     sol = solve_ivp(rhs, (0.0, ts[-1]), [0.0, 3000.0, 200.0, 0.0], t_eval=ts, rtol=1e-10,
-                    atol=1e-8, max_step=0.05)  # fmt: skip
+                    atol=1e-8, max_step=0.25)  # fmt: skip
     north, up = sol.y[0], sol.y[1]
     rng = np.random.default_rng(seed)
     lat0 = math.radians(45.0)
@@ -330,12 +330,18 @@ def parabola(path: Path, seed: int = 0, ramp: float = 3.0, plateau: float = 20.0
     return plateau_s, (ts, np.array([load(t) for t in ts]))
 
 
-def test_zero_g_parabola_keeps_its_plateau(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def parabola_csv(tmp_path_factory):
+    path = tmp_path_factory.mktemp("parabola") / "parabola.csv"
+    return path, parabola(path)
+
+
+def test_zero_g_parabola_keeps_its_plateau(parabola_csv) -> None:
     """The smoother is no low-pass that flattens manoeuvres: on the 0 g plateau the 1 s mean
     load factor stays within 0.15 g of 0, and the 1.8 g pull-out is reached; the corners are
     rounded over about a second, so windows start 1 s inside the plateau."""
-    (z0, z1), (tn, n_true) = parabola(tmp_path / "parabola.csv")
-    tel = read_telemetry(tmp_path / "parabola.csv")
+    path, ((z0, z1), _) = parabola_csv
+    tel = read_telemetry(path)
     traj = fit_motion(tel, FitSettings(), report_of(tel))
     starts = np.arange(z0 + 1.0, z1 - 2.0 + 1e-9, 0.1)  # 1 s windows inside [z0 + 1, z1 - 1]
     grid = starts[:, None] + np.linspace(0.0, 1.0, 101)[None, :]
@@ -464,9 +470,8 @@ def test_profile_may_declare_its_own_envelope(tmp_path) -> None:
         load_profile(path)
 
 
-def test_parabola_is_outside_a_transport_envelope_but_inside_its_own(tmp_path) -> None:
-    parabola(tmp_path / "parabola.csv")
-    tel = read_telemetry(tmp_path / "parabola.csv")
+def test_parabola_is_outside_a_transport_envelope_but_inside_its_own(parabola_csv) -> None:
+    tel = read_telemetry(parabola_csv[0])
     traj, rec, _ = reconstruct(tel)
     assert rec.verdict.startswith("outside: up ") and "forward" not in rec.verdict
     env = Envelope(up_g=(-0.25, 2.2))  # a parabolic-flight profile's
