@@ -9,11 +9,14 @@ uniform knots one median sample step apart, fitted by penalised least squares (a
 
 The derivative rows tie position to the recorded velocity (d phi/dt = v_N/(M+h),
 d lambda/dt = v_E/((N+h) cos phi), dh/dt = v_H), so position and velocity are fitted together;
-the weights are the inverse variances of the samples (``FitSettings``). The third-difference
-penalty is a low-pass filter with its half-power period at ``cutoff_s``: it removes
-quantisation steps and sampling noise, not the aircraft's motion. Quintic splines make the
-specific force and rate continuous with continuous derivatives, which is what lets an error-free
-IMU built from them drive a strapdown INS back along the same trajectory.
+the weights are the inverse variances of the samples. The third-difference penalty is a
+low-pass filter with its half-power period at ``cutoff_s``: it removes quantisation steps and
+sampling noise, not the aircraft's motion. :mod:`ingest.reconstruction` chooses the noise and
+the cut-off of each channel from the data (:class:`ChannelFit`); ``FitSettings`` holds the
+recorder-class defaults, which are also the floor of the noise and the shortest cut-off.
+Quintic splines make the specific force and rate continuous with continuous derivatives, which
+is what lets an error-free IMU built from them drive a strapdown INS back along the same
+trajectory.
 
 Velocity, attitude, specific force and rate are *defined* by the splines: ``v_n`` is the
 derivative of the position spline, ``f_b`` and ``w_ib_b`` follow from
@@ -46,7 +49,9 @@ GAUSS_WEIGHTS = np.array([0.5, 0.5])
 
 @dataclass(frozen=True)
 class FitSettings:
-    """Noise of the telemetry samples (1 sigma) and the smoothing cut-off.
+    """Noise of the telemetry samples (1 sigma) and the smoothing cut-off of recorder output:
+    the fit of every channel where nothing else is chosen, the floor of the noise the
+    reconstruction estimates and its shortest cut-off.
 
     Attributes
     ----------
