@@ -179,6 +179,7 @@ def build_streams(
             "input_name": Path(tel.source).name,
             "input_sha256": tel.sha256,
             "t0_in_file_s": float(tel.t0),
+            **_utc_start(float(tel.t0)),
         },
         "profile": {"name": profile.name, "source": profile.source, "toml": profile.quoted},
         "errors": errors_metadata(errors) | {"baro_bias/h": baro_offset},
@@ -192,6 +193,15 @@ def build_streams(
     )
     # exactly what the MCAP gives back, so a run on fresh streams equals one on a reused file
     return as_stored(streams), report
+
+
+def _utc_start(t0_in_file_s: float) -> dict:
+    """The flight's UTC start when the file's clock is unix seconds (ADS-B, GPS loggers)."""
+    from ingest.rawlog import is_unix_time, utc_text
+
+    if not is_unix_time(np.array([t0_in_file_s])):
+        return {}
+    return {"utc_start": utc_text(t0_in_file_s), "utc_start_unix_s": t0_in_file_s}
 
 
 def ingest(

@@ -72,6 +72,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 TIMELINE = "flight_time"
+#: the same instants as UTC timestamps, where the flight's UTC start is known
+UTC_TIMELINE = "utc"
 APPLICATION_ID = "replay"
 FORMAT_VERSION = 1  #: bumped when the entity layout changes incompatibly
 

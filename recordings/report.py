@@ -10,6 +10,7 @@ the same :func:`summary_rows`. Nothing here decides which steps count (that is
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -137,8 +138,17 @@ def read_figures(path: str | Path) -> tuple[Figures, dict]:
 # ---------------------------------------------------------------------------------------------
 
 
+#: what a figure that cannot be computed shows (a real log without the autopilot's estimate
+#: has no truth to take errors against): never "nan"
+NOT_AVAILABLE = "n/a"
+
+
+def _num(x: float, spec: str) -> str:
+    return format(x, spec) if math.isfinite(x) else NOT_AVAILABLE
+
+
 def _triple(values: tuple[float, float, float], unit: str) -> str:
-    return " ".join(f"{x:.3f}" for x in values) + f" {unit}"
+    return " ".join(_num(x, ".3f") for x in values) + f" {unit}"
 
 
 def summary_rows(fig: Figures) -> tuple[list[list[str]], list[list[str]]]:
@@ -155,29 +165,29 @@ def summary_rows(fig: Figures) -> tuple[list[list[str]], list[list[str]]]:
         rows.append(
             [
                 f"outage {o.start_s:.0f}-{o.end_s:.0f} s: radial error at end",
-                f"{o.radial_end_m:.1f} m (1σ {o.sigma_end_m:.1f} m)",
+                f"{_num(o.radial_end_m, '.1f')} m (1σ {_num(o.sigma_end_m, '.1f')} m)",
             ]
         )
-        rows.append(["  max radial error within", f"{o.radial_max_m:.1f} m"])
+        rows.append(["  max radial error within", f"{_num(o.radial_max_m, '.1f')} m"])
     rows.append(["RMS with GNSS: position N H E", _triple(fig.rms_position_m, "m")])
     rows.append(["RMS with GNSS: velocity N H E", _triple(fig.rms_velocity_mps, "m/s")])
     rows.append(["RMS with GNSS: heading pitch roll", _triple(fig.rms_attitude_arcmin, "arcmin")])
     rows.append(
         [
             f"navigation NEES: mean, inside {CONFIDENCE * 100:.0f} % band",
-            f"{fig.nees_mean:.2f}, {fig.nees_in_band * 100:.0f} %",
+            f"{_num(fig.nees_mean, '.2f')}, {_num(fig.nees_in_band * 100, '.0f')} %",
         ]
     )
     if fig.alignment is not None:
         rows.append(
             [
                 "alignment: heading error left",
-                f"{fig.alignment.heading_error_arcmin:.2f} arcmin (method's "
-                f"eps_E/(W cos phi): {fig.alignment.method_arcmin:.2f})",
+                f"{_num(fig.alignment.heading_error_arcmin, '.2f')} arcmin (method's "
+                f"eps_E/(W cos phi): {_num(fig.alignment.method_arcmin, '.2f')})",
             ]
         )
     inst = [
-        [r.name, r.unit, f"{r.truth:+.4g}", f"{r.estimate:+.4g}", f"{r.sigma:.3g}"]
+        [r.name, r.unit, _num(r.truth, "+.4g"), _num(r.estimate, "+.4g"), _num(r.sigma, ".3g")]
         for r in fig.instruments
     ]
     return inst, rows

@@ -10,11 +10,13 @@ fallback and was 30 times slower here.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import math
 import uuid
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +53,7 @@ from recordings import (
     RADIAL,
     SIGMA_BAND,
     TIMELINE,
+    UTC_TIMELINE,
     filter_path,
     innovation_path,
     mu_i_path,
@@ -122,7 +125,7 @@ def write(
     """
     blueprint = bp.default_blueprint(run.filt.layout, run.filt.measurement_names)
     rec = new_stream(application_id, recording_id or derived_recording_id(run))
-    with atomic_output(path, force=force) as tmp:
+    with atomic_output(path, force=force) as tmp, utc_clock(run.properties):
         try:
             rec.save(tmp, default_blueprint=blueprint)
             rec.send_recording_name(recording_name(run))
@@ -179,14 +182,39 @@ def log_run(rec: rr.RecordingStream, run: RunResult) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def time_column(t: NDArray) -> rr.TimeColumn:
-    """``flight_time`` for seconds ``t``, rounded to the nanosecond.
+#: UTC of ``flight_time`` 0 (ns since 1970) while a run whose start is known is written
+_UTC_START_NS: contextvars.ContextVar[int | None] = contextvars.ContextVar(
+    "utc_start_ns", default=None
+)
+
+
+def time_columns(t: NDArray) -> list[rr.TimeColumn]:
+    """``flight_time`` for seconds ``t``, rounded to the nanosecond, and ``utc`` (a timestamp
+    timeline) when the flight's UTC start is known (:func:`utc_clock`).
 
     ``rr.TimeColumn`` truncates float arrays (``set_time`` rounds), which would shift
     0.3 s to 0.299999999 s; rounding here keeps both paths and the reader in step.
     """
     ns = np.rint(np.asarray(t, dtype=float) * NANOSECONDS).astype(np.int64)
-    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+    columns = [rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))]
+    start = _UTC_START_NS.get()
+    if start is not None:
+        columns.append(rr.TimeColumn(UTC_TIMELINE, timestamp=(ns + start).astype("datetime64[ns]")))
+    return columns
+
+
+@contextlib.contextmanager
+def utc_clock(properties: dict) -> Iterator[None]:
+    """While recording a run whose UTC start is known (``properties["utc_start_unix_s"]``, from
+    a ULog's GPS time or unix-second telemetry), every series also goes on the ``utc``
+    timeline."""
+    start = properties.get("utc_start_unix_s")
+    ok = isinstance(start, int | float) and math.isfinite(start)
+    token = _UTC_START_NS.set(round(start * NANOSECONDS) if ok else None)
+    try:
+        yield
+    finally:
+        _UTC_START_NS.reset(token)
 
 
 def send_series(
@@ -202,7 +230,7 @@ def send_series(
     columns = rr.Scalars.columns(scalars=values.reshape(-1))
     if values.ndim == 2:
         columns = columns.partition(lengths=np.full(len(t), values.shape[1]))
-    rec.send_columns(path, indexes=[time_column(t)], columns=columns)
+    rec.send_columns(path, indexes=time_columns(t), columns=columns)
 
 
 def lines(
@@ -494,7 +522,7 @@ def send_tensors(
             warnings.warn(f"{path}: tensors logged step by step ({exc})", stacklevel=2)
             log_tensors_per_step(rec, path, t[part], values)
             continue
-        rec.send_columns(path, indexes=[time_column(t[part])], columns=[column])
+        rec.send_columns(path, indexes=time_columns(t[part]), columns=[column])
 
 
 def log_tensors_per_step(rec: rr.RecordingStream, path: str, t: NDArray, stack: NDArray) -> None:
@@ -572,7 +600,7 @@ def log_null_space(rec: rr.RecordingStream, t: NDArray, filt: FilterSeries) -> N
             continue
         rec.log(path, config, static=True)
         rec.send_columns(
-            path, indexes=[time_column(t[idx])], columns=rr.StateChange.columns(state=states)
+            path, indexes=time_columns(t[idx]), columns=rr.StateChange.columns(state=states)
         )
 
 
@@ -589,7 +617,7 @@ def log_events(rec: rr.RecordingStream, run: RunResult) -> None:
     text = [f"{e.kind}: {e.text}" for e in run.events]
     level = ["WARN" if e.kind in WARNING_EVENTS else "INFO" for e in run.events]
     rec.send_columns(
-        EVENTS, indexes=[time_column(t)], columns=rr.TextLog.columns(text=text, level=level)
+        EVENTS, indexes=time_columns(t), columns=rr.TextLog.columns(text=text, level=level)
     )
 
 
@@ -624,7 +652,7 @@ def log_phases(rec: rr.RecordingStream, run: RunResult) -> None:
         )
         rec.send_columns(
             path,
-            indexes=[time_column(np.array(times))],
+            indexes=time_columns(np.array(times)),
             columns=rr.StateChange.columns(state=states),
         )
 
@@ -665,7 +693,7 @@ def log_map(rec: rr.RecordingStream, run: RunResult) -> None:
         path = f"{MAP}/aircraft/{name}"
         rec.log(path, rr.GeoPoints.from_fields(colors=color, radii=bp.AIRCRAFT_RADIUS), static=True)
         rec.send_columns(
-            path, indexes=[time_column(run.t)], columns=rr.GeoPoints.columns(positions=track)
+            path, indexes=time_columns(run.t), columns=rr.GeoPoints.columns(positions=track)
         )
 
 
@@ -683,5 +711,5 @@ def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
     rec.log(ATTITUDE_AXES, axes, static=True)
     c_nb = euler2mat(run.estimate.euler)
     rec.send_columns(
-        ATTITUDE_BODY, indexes=[time_column(run.t)], columns=rr.Transform3D.columns(mat3x3=c_nb)
+        ATTITUDE_BODY, indexes=time_columns(run.t), columns=rr.Transform3D.columns(mat3x3=c_nb)
     )

@@ -322,6 +322,8 @@ def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dic
         "input": {"file": run.get("input"), "sha256": run.get("input_sha256")},
         "seed": run.get("seed"),
         "tool_version": run.get("version"),
+        "utc_start": run.get("utc_start"),
+        "utc_start_unix_s": run.get("utc_start_unix_s"),
         "imu_profile": profile.name,
         "drawn_errors": streams.metadata.get("errors", {}),
         "filter": {

@@ -293,7 +293,7 @@ def test_tensor_column_is_what_per_step_logging_writes(tmp_path):
     path = tmp_path / "tensors.rrd"
     rec.save(path)
     rec.send_columns(
-        "fast", indexes=[rrd.time_column(t)], columns=[rrd.tensor_column(stack, rrd.DIM_NAMES)]
+        "fast", indexes=rrd.time_columns(t), columns=[rrd.tensor_column(stack, rrd.DIM_NAMES)]
     )
     rrd.log_tensors_per_step(rec, "slow", t, stack)
     rec.flush()
