@@ -80,6 +80,10 @@ JUMP_PASSES = 6
 CULPRIT_WINDOW = 5
 #: more than this share of the positions masked: nothing consistent remains
 MAX_MASKED_SHARE = 0.5
+#: the attitude changes faster than the position (a roll-in takes seconds): its 4th
+#: differences still hold some motion, its 6th only the noise (the bundled flight's roll:
+#: 2.0e-4 rad by the 4th, 0.8e-4 by the 6th, against 0.5e-4 of quantisation)
+ATTITUDE_DIFFERENCE_ORDER = 6
 #: recorded channels that are compared with the motion but never build it
 SENSOR_CHANNELS = ("specific force", "angular rate")
 #: fit channel -> the consistency channel of its samples and of its velocity samples
@@ -222,7 +226,7 @@ def estimate_noise(tel: Telemetry, ch: Channels, v_n: NDArray | None = None) -> 
     if tel.euler is not None:
         angles = (np.unwrap(tel.euler[:, 0]), tel.euler[:, 1], tel.euler[:, 2])
         for name, y in zip(ATTITUDE, angles, strict=True):
-            out[name] = difference_sigma(tel.t, y)
+            out[name] = difference_sigma(tel.t, y, order=ATTITUDE_DIFFERENCE_ORDER)
     return out
 
 
