@@ -32,6 +32,7 @@ from tests.conftest import BUNDLED, synthetic_flight
 
 TRACK = Path(__file__).parent / "data" / "belevingsvlucht.csv"
 KT, FT, FPM = 1852.0 / 3600.0, 0.3048, 0.3048 / 60.0
+SIGMA_ATT_RAD = math.radians(0.1)
 
 
 def canonical_adsb(path: Path) -> Path:
@@ -242,7 +243,8 @@ def test_noise_estimates_within_a_quarter_of_the_injected_sigma(
     bundled_segment, sigma_pos, sigma_vel
 ) -> None:
     """The clean bundled flight (1 Hz recorder output, climb, orbit and cruise) with white
-    noise of known sigma added to every position (m) and velocity (m/s) channel."""
+    noise of known sigma added to every position (m), velocity (m/s) and attitude channel
+    (0.1 deg, a coarse recorder's)."""
     tel = read_telemetry(bundled_segment(1500.0, 5100.0))
     rng = np.random.default_rng(12)
     n = len(tel)
@@ -253,6 +255,7 @@ def test_noise_estimates_within_a_quarter_of_the_injected_sigma(
         lon=tel.lon + rng.normal(0, sigma_pos, n) / ((nr + tel.h) * np.cos(tel.lat)),
         h=tel.h + rng.normal(0, sigma_pos, n),
         v_n=tel.v_n + rng.normal(0, sigma_vel, (n, 3)),
+        euler=tel.euler + rng.normal(0, SIGMA_ATT_RAD, (n, 3)),
     )
     ch = local_channels(noisy.t, noisy.line, noisy.lat, noisy.lon, noisy.h, noisy.v_n, None)
     est = estimate_noise(noisy, ch)
@@ -260,6 +263,8 @@ def test_noise_estimates_within_a_quarter_of_the_injected_sigma(
         assert est[name] == pytest.approx(sigma_pos, rel=0.25), name
     for name in ("v_north", "v_east", "v_up"):
         assert est[name] == pytest.approx(sigma_vel, rel=0.25), name
+    for name in ("heading", "pitch", "roll"):
+        assert est[name] == pytest.approx(SIGMA_ATT_RAD, rel=0.25), name
 
 
 def test_recorder_clean_noise_is_below_the_recorder_floor() -> None:
