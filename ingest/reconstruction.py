@@ -440,9 +440,11 @@ def reconstruct(
 
     position = fitter.splines(cutoffs)
     derived = [a for a in ATTITUDE if tel.euler is None or a in ch.dropped]
-    zero = fit_spline(tel.t, np.zeros(len(tel.t)), _floor("roll"), lower)
-    provisional = Trajectory(**position, heading=zero, pitch=zero, roll=zero)
-    euler = complete_attitude(tel.t, tel.euler, derived, provisional)
+    euler = tel.euler
+    if derived:  # coordinated flight along the position splines (their attitude unused)
+        zero = fit_spline(tel.t, np.zeros(len(tel.t)), _floor("roll"), lower)
+        provisional = Trajectory(**position, heading=zero, pitch=zero, roll=zero)
+        euler = complete_attitude(tel.t, tel.euler, derived, provisional)
     for a in ATTITUDE:
         fits[a] = ChannelFit(_floor(a), lower)
         smooth[a] = Smoothness(lower, math.nan, "derived" if a in derived else "recorded")
