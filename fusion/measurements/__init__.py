@@ -194,7 +194,8 @@ def _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out):
     """:func:`stack` of the recorded group at every point, into ``out`` (S, m, n)."""
     for k in range(lat.shape[0]):
         pt.pos[0], pt.pos[2] = lat[k], h[k]
-        pt.vel[:], pt.euler[:], pt.w_ib[:] = v_n[k], euler[k], w_ib_b[k]
+        for i in range(3):  # element copies: numba compiles no shape checks for them
+            pt.vel[i], pt.euler[i], pt.w_ib[i] = v_n[k, i], euler[k, i], w_ib_b[k, i]
         euler2mat_into(euler[k, 0], euler[k, 1], euler[k, 2], pt.c_nb)
         stack(RECORDED_GROUP, pt, used, data, 1.0, z, out[k], r, row0, n_rows)
 
