@@ -50,7 +50,12 @@ def code_digest() -> str:
 
 
 def cache_key(
-    source: Path, columns: str | Path | None, imu: str | Path, seed: int, rate_hz: float
+    source: Path,
+    columns: str | Path | None,
+    imu: str | Path,
+    seed: int,
+    rate_hz: float,
+    aircraft: str | None = None,
 ) -> str:
     """The key of one ingest: SHA-256 of its inputs' contents and settings."""
     from ingest.imu import load_profile
@@ -65,6 +70,7 @@ def cache_key(
         "profile": hashlib.sha256(Path(profile.source).read_bytes()).hexdigest(),
         "seed": seed,
         "rate_hz": rate_hz,
+        "aircraft": aircraft,
         "code": code_digest(),
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()

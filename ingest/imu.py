@@ -167,13 +167,18 @@ def load_profile(name_or_path: str | Path) -> Profile:
     path = Path(name_or_path)
     if not path.suffix and (PROFILE_DIR / f"{name_or_path}.toml").exists():
         path = PROFILE_DIR / f"{name_or_path}.toml"
-    if not path.exists():
+    if not path.is_file():
         raise InputError(
-            f"there is no IMU profile {str(name_or_path)!r}.",
+            f"there is no IMU profile {str(name_or_path)!r}"
+            + (" (that is a folder)." if path.is_dir() else "."),
             f"Give one of {', '.join(PROFILES)} or the path of a TOML profile.",
         )
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"the profile cannot be read ({exc}).", "Save it as UTF-8 TOML text.", path=path
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(
             f"the file is not valid TOML ({exc}).", "Fix the syntax.", path=path

@@ -243,6 +243,7 @@ def ingest_segments(
     fmt: str = "auto",
     force: bool = True,
     cache_key: str | None = None,
+    aircraft: str | None = None,
 ) -> list[tuple[Streams, IngestReport]]:
     """Read any input ``replay`` takes and write one MCAP per segment (:mod:`ingest.segments`).
 
@@ -250,7 +251,8 @@ def ingest_segments(
     file of its own (seed ``seed + i``); a PX4 ULog or an IMU + GNSS CSV (:mod:`ingest.ulog`)
     gives its streams directly. One output, ``out`` (default: beside the input), holds every
     segment (:func:`ingest.segments.join_streams`); ``force=False`` refuses to replace it.
-    ``cache_key`` goes into each segment's ``run`` metadata (:mod:`ingest.cache`).
+    ``cache_key`` goes into each segment's ``run`` metadata (:mod:`ingest.cache`); ``aircraft``
+    picks one aircraft of a file holding several (:func:`ingest.telemetry.read_telemetry`).
     """
     from ingest.mcap_io import write_mcap
     from ingest.segments import join_streams, split_segments
@@ -264,7 +266,7 @@ def ingest_segments(
     parts: list[tuple[Streams, IngestReport, NDArray | None]] = []
     if kind == "telemetry":
         with stages.stage("CSV read", 1):
-            tel = read_telemetry(source, columns, sort=True, split=True)
+            tel = read_telemetry(source, columns, sort=True, split=True, aircraft=aircraft)
         segments = split_segments(tel)
         profile = load_profile(imu)
         n = len(segments)

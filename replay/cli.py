@@ -22,7 +22,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp: argparse.ArgumentParser) -> None:
-        options.add(sp, "imu", "seed", "columns", "format")
+        options.add(sp, "imu", "seed", "columns", "aircraft", "format")
         sp.add_argument("--force", action="store_true", help="overwrite an existing output")
         sp.add_argument("--quiet", action="store_true", help="no progress bars")
 

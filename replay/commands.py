@@ -58,6 +58,7 @@ def load_segments(
     stages: Stages,
     rebuild: bool = False,
     fmt: str = "auto",
+    aircraft: str | None = None,
 ) -> tuple[list[tuple[Streams, IngestReport | None]], str]:
     """Streams of each segment of ``source`` (:mod:`ingest.segments`), in time order, and a
     line saying where they came from: an MCAP is read; a telemetry CSV is ingested into the
@@ -81,7 +82,7 @@ def load_segments(
         streams, report = read_imu_log(source, kind, stages=stages)
         check_heading(streams, load_profile(imu))  # a start the filter could not make
         return [(streams, report)], f"{source} ({kind}, read)"
-    key = cache.cache_key(source, columns, imu, seed, DEFAULT_RATE_HZ)
+    key = cache.cache_key(source, columns, imu, seed, DEFAULT_RATE_HZ, aircraft)
     mcap = cache.cache_path(source, imu, seed, key)
     if not rebuild:
         with stages.stage("MCAP read (cache)", 1):
@@ -90,7 +91,14 @@ def load_segments(
             return [(s, None) for s in parts], _where(parts, mcap, "reused")
     mcap.parent.mkdir(parents=True, exist_ok=True)
     made = ingest_segments(
-        source, mcap, imu=imu, seed=seed, columns=columns, stages=stages, cache_key=key
+        source,
+        mcap,
+        imu=imu,
+        seed=seed,
+        columns=columns,
+        stages=stages,
+        cache_key=key,
+        aircraft=aircraft,
     )
     if mcap.parent == cache.user_cache_dir():
         cache.prune()
@@ -247,6 +255,7 @@ def cmd_run(args) -> int:
             stages,
             rebuild=args.rebuild,
             fmt=getattr(args, "format", "auto"),
+            aircraft=args.aircraft,
         )
         outages = outages_from_args(
             [s for s, _ in parts], args.outage or [], args.outage_start or []
@@ -322,6 +331,7 @@ def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dic
         "input": {"file": run.get("input"), "sha256": run.get("input_sha256")},
         "seed": run.get("seed"),
         "tool_version": run.get("version"),
+        "reconstruction": streams.metadata.get("reconstruction", {}),
         "utc_start": run.get("utc_start"),
         "utc_start_unix_s": run.get("utc_start_unix_s"),
         "imu_profile": profile.name,
@@ -359,6 +369,7 @@ def cmd_ingest(args) -> int:
             stages=stages,
             fmt=getattr(args, "format", "auto"),
             force=args.force,
+            aircraft=args.aircraft,
         )
     for _, report in parts:
         report.timings["total"] = time.perf_counter() - t0

@@ -1320,7 +1320,7 @@ def cmd_compare(args) -> int:
     defaults = replace(configs[0], label="", states=33, tuning="theoretical")
     for path in args.config:
         configs += read_config_file(path, defaults)
-    tel = read_telemetry(source, args.columns)
+    tel = read_telemetry(source, args.columns, aircraft=args.aircraft)
     p = plan(tel, configs, list(range(args.seed, args.seed + args.runs)))
     backend = make_backend(args.jobs, args.scheduler)
     t0 = time.perf_counter()

@@ -190,6 +190,13 @@ OPTIONS: dict[str, Option] = {
             "the telemetry CSV of a sweep, relative to the spec",
             example='"il96.csv"',
         ),
+        Option(
+            "aircraft",
+            "text",
+            None,
+            "in a file of several aircraft (icao24/callsign columns), the one to replay",
+            example='"4b1805" or "KLM1234"',
+        ),
         Option("columns", "path", None, "column map TOML (name or path) for non-canonical CSVs"),
         Option(
             "format",

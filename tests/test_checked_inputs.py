@@ -329,3 +329,22 @@ def test_stale_temporary_files_of_a_killed_run_are_removed(tmp_path) -> None:
     with atomic_output(tmp_path / "out.rrd") as tmp:
         tmp.write_bytes(b"whole")
     assert not stale.exists() and (tmp_path / "out.rrd").read_bytes() == b"whole"
+
+
+def test_a_file_of_several_aircraft_through_the_command_line(tmp_path, capsys) -> None:
+    """Refused with the list; ``--aircraft`` picks one, and the cache is keyed by it."""
+    import pandas as pd
+
+    track = pd.read_csv(ROOT / "tests/data/belevingsvlucht.csv").iloc[:400]
+    other = track.assign(icao24="3c6444", callsign="DLH4AB", lat=track.lat + 0.5)
+    path = tmp_path / "two.csv"
+    pd.concat([track, other]).to_csv(path, index=False)
+    out = tmp_path / "one.mcap"
+    assert main(["ingest", str(path), "--columns", "adsb", "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "2 aircraft" in err and "3c6444" in err and not out.exists()
+    argv = ["ingest", str(path), "--columns", "adsb", "-o", str(out), "--quiet"]
+    assert main([*argv, "--aircraft", "3c6444"]) == 0, capsys.readouterr().err
+    assert read_mcap(out).metadata["run"]["input_name"] == "two.csv"
+    keys = {cache.cache_key(path, "adsb", "navigation", 0, 100.0, a) for a in ("484506", None)}
+    assert len(keys) == 2
