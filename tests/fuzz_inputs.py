@@ -483,8 +483,9 @@ def mutate_map(rng: random.Random, text: str, note: list[str]) -> str:
                     del lines[k + 1]
         elif kind == "name":
             keys = in_section("columns")
-            k = rng.choice(keys)
-            lines[k] = f"{lines[k].split('=')[0].strip()} = {rng.choice(MAP_NAMES)}"
+            if keys:
+                k = rng.choice(keys)
+                lines[k] = f"{lines[k].split('=')[0].strip()} = {rng.choice(MAP_NAMES)}"
         elif kind == "key":
             at = section_at(rng.choice(["columns", "units", "scale", "noise", "frame"])) + 1
             lines.insert(at, f'{rng.choice(["latt_deg", "x", "vd_mps", "gs_mps", "time"])} = "LAT"')
