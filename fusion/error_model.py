@@ -94,6 +94,9 @@ _GS, _AS = L.index["gyro_scale"].start, L.index["accel_scale"].start
 _GM, _AM = L.index["gyro_misalignment"].start, L.index["accel_misalignment"].start
 _WGS_A, _WGS_E2, _W_IE = earth.A, earth.E2, earth.RATE
 _N_ALL = L.size
+#: per triad (gyro, accelerometer): the rows its errors drive (attitude, velocity) and its bias,
+#: scale-factor and misalignment columns
+_TRIADS = np.array([[_A0, _GB, _GS, _GM], [_V0, _AB, _AS, _AM]])
 _gravity_derivative = numba.njit(cache=True)(earth.normal_gravity_derivative)
 
 
@@ -140,12 +143,15 @@ def _sensor_error_jacobian_into(u, j):
 
 
 @numba.njit(cache=True)
-def _sensor_block(f, rows, col_bias, col_scale, col_mis, mat, u):
-    """F columns of one triad's errors: ``mat @ d(sensor error)/d(errors)`` at output ``u``.
+def _sensor_block(f, triad, mat, u):
+    """F columns of one triad's errors: ``mat @ d(sensor error)/d(errors)`` at output ``u``;
+    ``triad`` (4,) int: the first row it drives and its bias, scale and misalignment columns
+    (one of :data:`_TRIADS`: an array, so that both triads share one compiled specialisation).
 
     Only the non-zero terms of the product are summed (each column of the Jacobian has one
     non-zero row), so each entry is a single product, as the sparse Jacobian gives it.
     """
+    rows, col_bias, col_scale, col_mis = triad[0], triad[1], triad[2], triad[3]
     j = np.zeros((3, 12))
     _sensor_error_jacobian_into(u, j)
     for c in range(12):
@@ -230,8 +236,8 @@ def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
             f[_A0 + i, _A0 + k] = (
                 dem[k, i, 0] * w_nb[0] + dem[k, i, 1] * w_nb[1] + dem[k, i, 2] * w_nb[2]
             ) - (emat[i, 0] * dct[0] + emat[i, 1] * dct[1] + emat[i, 2] * dct[2])
-    _sensor_block(f, _A0, _GB, _GS, _GM, emat, w_ib)
-    _sensor_block(f, _V0, _AB, _AS, _AM, cnb, f_b)
+    _sensor_block(f, _TRIADS[0], emat, w_ib)
+    _sensor_block(f, _TRIADS[1], cnb, f_b)
     for i in range(3):
         for j in range(3):
             g[_A0 + i, j] = emat[i, j]

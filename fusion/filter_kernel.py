@@ -132,20 +132,15 @@ def start(layout: Layout, sins: Strapdown, p0: NDArray) -> tuple[Nav, FilterStat
 
 
 @numba.njit(cache=True)
-def _imu_inverse(acc, scale0, mis0):
-    """``(I + E)^-1`` with E = -diag(scale) + M(misalignment) of the accumulated estimates."""
+def _imu_inverse(scale, mis):
+    """``(I + E)^-1`` with E = -diag(scale) + M(misalignment) of the accumulated estimates
+    ``scale`` (3,) and ``mis`` (6,) (slices of the accumulated corrections: arrays, so that
+    both triads share one compiled specialisation)."""
     a = np.eye(3)
-    a[0, 0] -= acc[scale0]
-    a[1, 1] -= acc[scale0 + 1]
-    a[2, 2] -= acc[scale0 + 2]
-    xy, xz, yx, yz, zx, zy = (
-        acc[mis0],
-        acc[mis0 + 1],
-        acc[mis0 + 2],
-        acc[mis0 + 3],
-        acc[mis0 + 4],
-        acc[mis0 + 5],
-    )
+    a[0, 0] -= scale[0]
+    a[1, 1] -= scale[1]
+    a[2, 2] -= scale[2]
+    xy, xz, yx, yz, zx, zy = mis[0], mis[1], mis[2], mis[3], mis[4], mis[5]
     a[0, 1], a[0, 2] = xz, -xy
     a[1, 0], a[1, 2] = -yz, yx
     a[2, 0], a[2, 1] = zy, -zx
@@ -206,8 +201,8 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
     w_mean, f_mean = np.empty(3), np.empty(3)
     for s in range(s0, s1):
         # 1. IMU correction by the accumulated instrument estimates
-        ig = _imu_inverse(acc, _GS, _GM)
-        ia = _imu_inverse(acc, _AS, _AM)
+        ig = _imu_inverse(acc[_GS : _GS + 3], acc[_GM : _GM + 6])
+        ia = _imu_inverse(acc[_AS : _AS + 3], acc[_AM : _AM + 6])
         blk = ep.k_end[s] - ep.k_start[s]
         for b in range(blk):
             kk = ep.k_start[s] + b
