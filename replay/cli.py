@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import traceback
+from pathlib import Path
 
 from replay import __version__, options
 from replay.atomic import terminate_as_interrupt
@@ -126,24 +128,45 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+#: each command's module and function, imported only for that command (start-up time)
+HANDLERS = {
+    "ingest": ("replay.commands", "cmd_ingest"),
+    "run": ("replay.commands", "cmd_run"),
+    "report": ("replay.commands", "cmd_report"),
+    "cache": ("replay.commands", "cmd_cache"),
+    "export": ("replay.commands", "cmd_export"),
+    "compare": ("replay.experiments", "cmd_compare"),
+    "sweep": ("replay.experiments", "cmd_sweep"),
+    "observability": ("replay.observability_cmd", "cmd_observability"),
+    "sensitivity": ("replay.observability_cmd", "cmd_sensitivity"),
+    "requirements": ("replay.observability_cmd", "cmd_requirements"),
+}
+#: the packages whose numba kernels are compiled on first use and cached beside the code
+KERNEL_PACKAGES = ("fusion", "ingest")
+#: measured on a fresh install of this machine kind (README), for the notice
+FIRST_COMPILE_S = 25
+
+
+def compile_notice(quiet: bool) -> None:
+    """One line while numba compiles the kernels on a fresh install (no cached kernel beside
+    the code yet), so that nobody thinks the first run hangs."""
+    root = Path(__file__).resolve().parent.parent
+    if quiet or any(any((root / p / "__pycache__").glob("*.nbi")) for p in KERNEL_PACKAGES):
+        return
+    print(
+        f"replay: compiling the numba kernels once (~{FIRST_COMPILE_S} s); later runs reuse them.",
+        file=sys.stderr,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     terminate_as_interrupt()
-    from replay import commands, experiments, observability_cmd
-
-    handler = {
-        "ingest": commands.cmd_ingest,
-        "run": commands.cmd_run,
-        "report": commands.cmd_report,
-        "cache": commands.cmd_cache,
-        "export": commands.cmd_export,
-        "compare": experiments.cmd_compare,
-        "sweep": experiments.cmd_sweep,
-        "observability": observability_cmd.cmd_observability,
-        "sensitivity": observability_cmd.cmd_sensitivity,
-        "requirements": observability_cmd.cmd_requirements,
-    }[args.command]
+    module, name = HANDLERS[args.command]
     try:
+        handler = getattr(importlib.import_module(module), name)
+        if args.command not in ("report", "cache", "export"):
+            compile_notice(getattr(args, "quiet", False))
         return handler(options.validate(args))
     except InputError as exc:
         if args.verbose:
