@@ -229,6 +229,17 @@ def outages_from_args(
                 where=f"option --outage {length:g}s"
                 + (f" --outage-start {starts[i]:g}" if i < len(starts) else ""),
             )
+        fixes = [s.gnss.t[1:] for s in parts]  # a segment's first fix starts its filter
+        if not any(np.any((t >= w[0]) & (t < w[1])) for t in fixes):
+            # else the summary has no outage row: another experiment than the one asked
+            steps = [float(np.median(np.diff(s.gnss.t))) for s in parts if len(s.gnss.t) > 1]
+            apart = f" (they are {max(steps):.3g} s apart)" if steps else ""
+            raise InputError(
+                f"the outage {w[0]:g}-{w[1]:g} s holds no GNSS fix after the first{apart}, so "
+                "it would leave nothing out.",
+                "Give a longer outage, at least the interval between fixes.",
+                where=f"option --outage {length:g}s",
+            )
         for a, b in windows:
             if w[0] < b and a < w[1]:
                 raise InputError(

@@ -1186,10 +1186,18 @@ def read_spec(path: str | Path) -> SweepSpec:
             path=path,
             where="key 'seeds'",
         )
+    for table in ("defaults", "grid"):
+        if not isinstance(doc.get(table, {}), dict):
+            raise InputError(
+                f"{table} = {doc[table]!r} is not a table.",
+                f"Write it as a [{table}] section with one key = value per line.",
+                path=path,
+                where=f"key '{table}'",
+            )
     defaults = parse_config(doc.get("defaults", {}), RunConfig(), path, "[defaults]")
     configs = []
     grid = doc.get("grid", {})
-    if "grid" in doc and (not isinstance(grid, dict) or not grid):
+    if "grid" in doc and not grid:
         raise InputError(
             "the [grid] is empty.",
             "Give it keys with lists of values (q_scale = [0.1, 1.0]), or leave it out.",
@@ -1210,7 +1218,15 @@ def read_spec(path: str | Path) -> SweepSpec:
             configs.append(
                 parse_config(dict(zip(keys, combo, strict=True)), defaults, path, "[grid]")
             )
-    for i, d in enumerate(doc.get("config", [])):
+    explicit = doc.get("config", [])
+    if not isinstance(explicit, list) or not all(isinstance(d, dict) for d in explicit):
+        raise InputError(
+            f"config = {explicit!r} is not a list of tables.",
+            "Write each configuration as a [[config]] table, e.g. [[config]] then q_scale = 0.3.",
+            path=path,
+            where="key 'config'",
+        )
+    for i, d in enumerate(explicit):
         configs.append(parse_config(d, defaults, path, f"[[config]] #{i + 1}"))
     if not configs:
         configs = [defaults]

@@ -355,20 +355,7 @@ def test_property_breaks_are_exactly_the_long_gaps(tmp_path, gaps):
 # the commands, end to end (slow): 500 seeded cases of tests/fuzz_inputs.py
 
 #: cases that fail for a known bug in a file this suite's owner may not change: id -> reason
-_FOLDER_PROFILE = (
-    "IsADirectoryError: --imu/--data-imu naming a folder (ingest/imu.py load_profile: "
-    "path.exists() holds for a folder)"
-)
-_NAN_TRUTH = (
-    "a real log's instrument errors have no truth: the run's table prints '+nan' in the truth "
-    "column (recordings/report.py summary_rows formats r.truth with +.4g)"
-)
-KNOWN: dict[str, str] = {
-    **dict.fromkeys(["cli-037", "cli-090", "cli-100"], _FOLDER_PROFILE),
-    **dict.fromkeys(
-        [f"ulog-{i:03d}" for i in (1, 4, 8, 13, 15, 16, 23, 24, 25, 42, 49, 52, 55)], _NAN_TRUTH
-    ),
-}
+KNOWN: dict[str, str] = {}
 
 
 def invoke(argv: list[str], capsys) -> tuple[int | None, str, str]:

@@ -106,6 +106,40 @@ def test_sweep_refuses_outages_outside_the_flight_before_any_run(
     assert not results.exists() and not results.with_suffix(".csv").exists()
 
 
+def test_an_outage_that_leaves_no_fix_out_is_refused(tmp_path, capsys):
+    """A short log with a fix a second: an outage between two fixes once ran with exit 0 and
+    no outage in the summary (the window held no filter step, and the summary skips those)."""
+    from tests.fixtures_ulog import synthetic_log
+
+    log = tmp_path / "few.ulg"
+    synthetic_log(log, window=(400.0, 405.0), imu_hz=100, ref_hz=10, gnss_hz=1)
+    out = tmp_path / "few.rrd"
+    argv = ["run", log, "--imu", "mems", "-o", out, "--quiet"]
+    code, err = run_cli([*argv, "--outage", "0.5s", "--outage-start", "1.2"], capsys)
+    assert code == 2 and "holds no GNSS fix" in one_paragraph(err), err
+    assert not out.exists()
+    code, err = run_cli([*argv, "--outage", "2s", "--outage-start", "1"], capsys)
+    assert code == 0, err
+    assert "outage 1-3 s: radial error" in err  # the window asked, in the summary
+
+
+@pytest.mark.parametrize(
+    ("line", "fragment"),
+    [
+        ("config = 5", "key 'config'"),  # once TypeError: 'int' object is not iterable
+        ("config = [5]", "key 'config'"),
+        ("defaults = []", "key 'defaults'"),  # once AttributeError: 'list' ... 'items'
+        ("grid = 5", "key 'grid'"),  # once "the [grid] is empty"
+    ],
+)
+def test_sweep_spec_tables_of_the_wrong_type(tmp_path, capsys, line, fragment):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'input = "flight.csv"\n{line}\n')
+    code, err = run_cli(["sweep", spec, "--quiet"], capsys)
+    assert code == 2 and fragment in one_paragraph(err) and "not a" in err, err
+    assert not list(tmp_path.glob("spec.*[!l]"))  # no results, no CSV
+
+
 # ---------------------------------------------------------------------------------------------
 # numbers and dimensions: a unit that cannot be right stops the work, it is not a warning
 
@@ -231,10 +265,6 @@ def test_observability_keeps_an_existing_details_file(tmp_path, capsys, monkeypa
 # tracebacks once
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="IsADirectoryError in ingest/imu.py load_profile (path.exists() holds for a folder)",
-)
 def test_profile_that_is_a_folder(own, tmp_path, capsys):
     """``--imu prof`` (a folder, e.g. a tab-completed directory) once: IsADirectoryError."""
     (tmp_path / "prof").mkdir()
