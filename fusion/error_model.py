@@ -34,15 +34,69 @@ Where the published equations differ from this derivation, the derivation is kep
 from __future__ import annotations
 
 import functools
+import hashlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba
 import numpy as np
+from numba.core.caching import FunctionCache
 from numpy.typing import NDArray
 
 from fusion import earth
 from fusion.rotation import euler2mat_into
 from fusion.states import LAYOUT_33, LAYOUT_ALL, Layout
+
+# --- compiled with a cache that knows the model's sources ----------------------------------
+# numba's cache=True keys a function's cached machine code by its own file and bytecode only:
+# after an edit of a function it calls in another file (an H, F, a new aiding source in the
+# registry), the caller's stale code would be loaded and the edit silently ignored. Every
+# compiled model piece is therefore decorated with ``compiled``, whose cache key also holds a
+# hash of all the files the filter's compiled code is made from: any edit there recompiles them.
+
+#: the files whose compiled functions end up inside the filter kernel (with fusion/measurements)
+MODEL_SOURCES = (
+    "earth.py",
+    "rotation.py",
+    "strapdown.py",
+    "error_model.py",
+    "kalman.py",
+    "filter_kernel.py",
+)
+
+
+def model_source_files() -> list[Path]:
+    """:data:`MODEL_SOURCES` and every module of ``fusion/measurements``."""
+    root = Path(__file__).parent
+    return [root / name for name in MODEL_SOURCES] + sorted((root / "measurements").glob("*.py"))
+
+
+@functools.cache
+def model_sources_hash() -> str:
+    """SHA-256 of the contents of :func:`model_source_files`."""
+    digest = hashlib.sha256()
+    for path in model_source_files():
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+class _ModelCache(FunctionCache):
+    """numba's per-function file cache with :func:`model_sources_hash` in the index key."""
+
+    def _index_key(self, sig, codegen):
+        return (*super()._index_key(sig, codegen), model_sources_hash())
+
+
+def compiled(fn=None, **options):
+    """``numba.njit(cache=True, **options)`` with the cache keyed by the model's sources."""
+
+    def wrap(f):
+        dispatcher = numba.njit(**options)(f)
+        dispatcher._cache = _ModelCache(dispatcher.py_func)  # what cache=True installs
+        return dispatcher
+
+    return wrap(fn) if fn is not None else wrap
+
 
 L = LAYOUT_ALL
 _POS, _VEL, _ATT = L.index["position"], L.index["velocity"], L.index["attitude"]
@@ -97,10 +151,10 @@ _N_ALL = L.size
 #: per triad (gyro, accelerometer): the rows its errors drive (attitude, velocity) and its bias,
 #: scale-factor and misalignment columns
 _TRIADS = np.array([[_A0, _GB, _GS, _GM], [_V0, _AB, _AS, _AM]])
-_gravity_derivative = numba.njit(cache=True)(earth.normal_gravity_derivative)
+_gravity_derivative = compiled(earth.normal_gravity_derivative)
 
 
-@numba.njit(cache=True)
+@compiled
 def _euler_blocks(psi, th, ga, c, dc, e, de):
     """C_nb, dC/d(alpha_k), E and dE/d(alpha_k) (see fusion.rotation) into preallocated arrays."""
     euler2mat_into(psi, th, ga, c)
@@ -129,7 +183,7 @@ def _euler_blocks(psi, th, ga, c, dc, e, de):
     de[2, 2, 1], de[2, 2, 2] = st * sg / ct, st * cg / ct
 
 
-@numba.njit(cache=True)
+@compiled
 def _sensor_error_jacobian_into(u, j):
     """Eqs. (10)-(15) at output ``u`` (3,) into ``j`` (3, 12), zero on entry (columns as
     :func:`sensor_error_jacobian`)."""
@@ -142,7 +196,7 @@ def _sensor_error_jacobian_into(u, j):
     j[2, 10], j[2, 11] = -y, x  # m_ZX, m_ZY
 
 
-@numba.njit(cache=True)
+@compiled
 def _sensor_block(f, triad, mat, u):
     """F columns of one triad's errors: ``mat @ d(sensor error)/d(errors)`` at output ``u``;
     ``triad`` (4,) int: the first row it drives and its bias, scale and misalignment columns
@@ -162,7 +216,7 @@ def _sensor_block(f, triad, mat, u):
                     f[rows + i, col] = mat[i, k] * j[k, c]
 
 
-@numba.njit(cache=True)
+@compiled
 def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
     """Fill F (N, N) and G (N, 6) over the full layout ``L`` (zeros outside the model)."""
     f[:, :] = 0.0
@@ -269,7 +323,7 @@ def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArr
 system_matrix_fast = system_matrix
 
 
-@numba.njit(cache=True)
+@compiled
 def _system_matrices_kernel(lat, h, v, euler, w_ib, f_b, keep, out):
     f_full, g_full = np.empty((_N_ALL, _N_ALL)), np.empty((_N_ALL, 6))
     n = len(keep)
@@ -308,7 +362,7 @@ def system_matrices(
 # --- the transition matrix and the process noise, compiled ---------------------------------
 
 
-@numba.njit(cache=True)
+@compiled
 def transition(fdt, n_rows):
     """``Phi = I + F dt + (F dt)^2 / 2`` (n, n) from ``fdt`` = F dt whose rows from ``n_rows``
     on are zero (the instrument errors are constants, eq. 19): only the first ``n_rows`` rows
@@ -325,14 +379,14 @@ def transition(fdt, n_rows):
     return phi
 
 
-@numba.njit(cache=True)
+@compiled
 def process_noise(a, gq, dt):
     """Trapezoidal ``Qd = (A Gq A^T + Gq) dt / 2`` over a step of ``dt`` s, with ``Gq`` =
     G Qc G^T and A the transition over the rows G drives (p, p)."""
     return 0.5 * (a @ gq @ a.T + gq) * dt
 
 
-@numba.njit(cache=True)
+@compiled
 def _transitions_kernel(f, dt, n_rows, out):
     for s in range(f.shape[0]):
         phi = transition(f[s] * dt[s], n_rows)

@@ -18,12 +18,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion import kalman, measurements
-from fusion.error_model import L, _system_matrix_kernel, keep_index
+from fusion.error_model import L, _system_matrix_kernel, compiled, keep_index
 from fusion.measurements.point import ATT, LAT, LON, VEL, H, Point, columns
 from fusion.rotation import euler2mat_into, mat2euler_into
 from fusion.states import Layout
@@ -131,7 +130,7 @@ def start(layout: Layout, sins: Strapdown, p0: NDArray) -> tuple[Nav, FilterStat
     return Nav(*sins.buffers()), fs
 
 
-@numba.njit(cache=True)
+@compiled
 def _imu_inverse(scale, mis):
     """``(I + E)^-1`` with E = -diag(scale) + M(misalignment) of the accumulated estimates
     ``scale`` (3,) and ``mis`` (6,) (slices of the accumulated corrections: arrays, so that
@@ -147,7 +146,7 @@ def _imu_inverse(scale, mis):
     return np.linalg.inv(a)
 
 
-@numba.njit(cache=True)
+@compiled
 def _copy2(src, dst):
     """``dst[:, :] = src`` element by element (numba compiles no shape checks for it)."""
     for i in range(src.shape[0]):
@@ -155,7 +154,7 @@ def _copy2(src, dst):
             dst[i, j] = src[i, j]
 
 
-@numba.njit(cache=True)
+@compiled
 def _aid(s, pt, fs, aid, rec):
     """The updates of the registered aiding sources at epoch s, group by group."""
     n = len(fs.x)
@@ -179,7 +178,7 @@ def _aid(s, pt, fs, aid, rec):
                     rec.innov_sigma[s, aid.rec_col[i] + k] = s_sigma[row0[i] + k]
 
 
-@numba.njit(cache=True)
+@compiled
 def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
     """Run filter epochs ``s0 .. s1 - 1`` (see the named tuples above); ``open_loop``: no
     feedback, the output is the SINS minus the estimated navigation error."""

@@ -8,14 +8,13 @@ forms they are tested against (through the whole filter, ``tests/test_filter_ker
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion.error_model import process_noise, transition
+from fusion.error_model import compiled, process_noise, transition
 
 
-@numba.njit(cache=True)
+@compiled
 def _symmetrise_into(a, out):
     """``out = (a + a^T) / 2`` (n, n), element by element."""
     n = a.shape[0]
@@ -24,7 +23,7 @@ def _symmetrise_into(a, out):
             out[i, j] = 0.5 * (a[i, j] + a[j, i])
 
 
-@numba.njit(cache=True)
+@compiled
 def predict(x, p, fdt, gq, q_states, dt, n_nav) -> NDArray:
     """x, P through ``Phi`` (:func:`fusion.error_model.transition`) and the trapezoidal Q
     (:func:`fusion.error_model.process_noise`) plus the bias random walks, in place; returns Phi.
@@ -64,7 +63,7 @@ def predict(x, p, fdt, gq, q_states, dt, n_nav) -> NDArray:
     return phi
 
 
-@numba.njit(cache=True)
+@compiled
 def update(x, p, z, h, r, cols, nu, s_sigma) -> float:
     """Joseph-form update of x, P in place; returns the NIS ``nu^T S^-1 nu`` and writes the
     innovation ``nu`` (m,) and the square root of S's diagonal ``s_sigma`` (m,).

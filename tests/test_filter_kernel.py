@@ -10,11 +10,15 @@ tests each compiled piece in the places the filter uses it.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
+from fusion import error_model, filter_kernel, kalman, measurements
 from fusion.filter import FilterConfig, run_filter
+from fusion.measurements import point
 from ingest.imu import load_profile
 from ingest.pipeline import ingest
 from tests.reference_filter import run_filter_reference
@@ -94,3 +98,23 @@ def test_progress_counts_every_epoch(streams):
     seen = []
     res = run_filter(streams, *VARIANTS["15 states"], progress=seen.append)
     assert sum(seen) == len(res.t)
+
+
+def test_every_compiled_model_piece_caches_by_the_model_sources():
+    """numba's own cache=True would keep a caller's stale machine code after an edit of a
+    compiled function it calls in another file (or of the aiding-source registry): every
+    compiled piece of the model must use the cache keyed by all the model's sources."""
+    modules = [error_model, kalman, filter_kernel, measurements, point, *measurements.SOURCES]
+    seen = 0
+    for mod in modules:
+        for name, obj in vars(mod).items():
+            if not isinstance(obj, numba.core.dispatcher.Dispatcher):
+                continue
+            if obj.py_func.__module__ != mod.__name__ and name != "_gravity_derivative":
+                continue  # imported from elsewhere
+            assert isinstance(obj._cache, error_model._ModelCache), f"{mod.__name__}.{name}"
+            seen += 1
+    assert seen >= 30
+    files = {p.resolve() for p in error_model.model_source_files()}
+    for mod in modules:
+        assert Path(mod.__file__).resolve() in files, mod.__name__

@@ -27,13 +27,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from numba import literal_unroll
 from numba.core.errors import NumbaExperimentalFeatureWarning
 from numpy.typing import NDArray
 
-from fusion.measurements.point import Point, point
+from fusion.error_model import compiled
+from fusion.measurements.point import Point
+from fusion.measurements.point import point as _point
 from fusion.rotation import euler2mat_into
 from fusion.states import Layout
 
@@ -124,7 +125,7 @@ def aiding(ctx: EpochContext, layout: Layout, r_factor: float, lever_arm_b: NDAr
     return Aiding(used, data, float(r_factor), lever, rec_col, cols, n_cols)
 
 
-@numba.njit(cache=True)
+@compiled
 def group_rows(group: int, used: NDArray) -> int:
     """How many rows the sources of ``group`` used at this step (``used`` (n_src,)) stack."""
     m, i = 0, 0
@@ -135,7 +136,7 @@ def group_rows(group: int, used: NDArray) -> int:
     return m
 
 
-@numba.njit(cache=True)
+@compiled
 def stack(group, pt, used, data, r_factor, z, h, r, row0, n_rows):
     """z (m,), H (m, n) and R (m, m) of the sources of ``group`` used at this step, stacked in
     :data:`SOURCES` order (h and r zero on entry; m from :func:`group_rows`); ``row0`` and
@@ -183,13 +184,13 @@ def measurement_matrices(
     data = np.zeros((len(SOURCES), DATA_WIDTH))
     z, r = np.empty(len(MEASUREMENTS)), np.empty((len(MEASUREMENTS),) * 2)
     row0, n_rows = np.empty(len(SOURCES), dtype=np.int64), np.empty(len(SOURCES), dtype=np.int64)
-    pt = point(0.0, 0.0, 0.0, np.zeros(3), np.zeros(3), np.zeros(3), lever_arm_b, layout)
+    pt = _point(0.0, 0.0, 0.0, np.zeros(3), np.zeros(3), np.zeros(3), lever_arm_b, layout)
     with compiling():
         _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out)
     return out
 
 
-@numba.njit(cache=True)
+@compiled
 def _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out):
     """:func:`stack` of the recorded group at every point, into ``out`` (S, m, n)."""
     for k in range(lat.shape[0]):

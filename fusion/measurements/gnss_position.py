@@ -13,10 +13,10 @@ east (m); used where the filter has a fix (not inside an outage).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from fusion.error_model import compiled
 from fusion.measurements.point import ATT, LAT, LON, H, Point, attitude_derivatives, has_lever
 from fusion.rotation import wrap_pi_one
 from fusion.strapdown import _radii
@@ -29,14 +29,14 @@ NAMES = ("position/north", "position/up", "position/east")
 BLOCKS = ("position", "attitude")
 
 
-@numba.njit(cache=True)
+@compiled
 def metres(pt: Point) -> tuple[float, float]:
     """Metres per radian of latitude (M + h) and of longitude ((N + h) cos phi) at ``pt``."""
     m_r, n_r = _radii(pt.pos[0])
     return m_r + pt.pos[2], (n_r + pt.pos[2]) * np.cos(pt.pos[0])
 
 
-@numba.njit(cache=True)
+@compiled
 def predict(pt: Point) -> NDArray:
     """The antenna's position predicted by the INS, (3,) [lat rad, lon rad, h m]."""
     out = pt.pos.copy()
@@ -49,7 +49,7 @@ def predict(pt: Point) -> NDArray:
     return out
 
 
-@numba.njit(cache=True)
+@compiled
 def residual(pt: Point, data: NDArray, z: NDArray) -> None:
     """z (3,) = predicted antenna - fix ``data[:3]`` [lat, lon, h], m north, up, east."""
     rm, rn_c = metres(pt)
@@ -59,7 +59,7 @@ def residual(pt: Point, data: NDArray, z: NDArray) -> None:
     z[2] = wrap_pi_one(pos_a[1] - data[1]) * rn_c
 
 
-@numba.njit(cache=True)
+@compiled
 def jacobian(pt: Point, h: NDArray) -> None:
     """d z / d(error state) into the rows ``h`` (3, n) (zero on entry)."""
     rm, rn_c = metres(pt)
@@ -72,7 +72,7 @@ def jacobian(pt: Point, h: NDArray) -> None:
                 h[i, col[ATT + k]] = dcm[k, i] @ pt.lever
 
 
-@numba.njit(cache=True)
+@compiled
 def noise(data: NDArray, r_factor: float, r: NDArray) -> None:
     """R (3, 3): the fix's 1-sigma ``data[3:6]`` squared, times the tuning's factor."""
     for i in range(3):

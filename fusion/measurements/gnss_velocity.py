@@ -12,10 +12,10 @@ Epoch data (:func:`epoch_data`): v_N, v_H, v_E of the fix (m/s), then their 1-si
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from fusion.error_model import compiled
 from fusion.measurements.point import ATT, VEL, Point, arm_rate, attitude_derivatives, has_lever
 
 GROUP = 0
@@ -24,7 +24,7 @@ NAMES = ("velocity/north", "velocity/up", "velocity/east")
 BLOCKS = ("velocity", "attitude")
 
 
-@numba.njit(cache=True)
+@compiled
 def predict(pt: Point) -> NDArray:
     """The antenna's velocity predicted by the INS, (3,) m/s on (N, H, E)."""
     out = pt.vel.copy()
@@ -35,7 +35,7 @@ def predict(pt: Point) -> NDArray:
     return out
 
 
-@numba.njit(cache=True)
+@compiled
 def residual(pt: Point, data: NDArray, z: NDArray) -> None:
     """z (3,) = predicted antenna velocity - fix ``data[:3]``, m/s."""
     vel_a = predict(pt)
@@ -43,7 +43,7 @@ def residual(pt: Point, data: NDArray, z: NDArray) -> None:
         z[i] = vel_a[i] - data[i]
 
 
-@numba.njit(cache=True)
+@compiled
 def jacobian(pt: Point, h: NDArray) -> None:
     """d z / d(error state) into the rows ``h`` (3, n) (zero on entry)."""
     col = pt.col
@@ -57,7 +57,7 @@ def jacobian(pt: Point, h: NDArray) -> None:
                 h[i, col[ATT + k]] = dcm[k, i] @ rate
 
 
-@numba.njit(cache=True)
+@compiled
 def noise(data: NDArray, r_factor: float, r: NDArray) -> None:
     """R (3, 3): the fix's 1-sigma ``data[3:6]`` squared, times the tuning's factor."""
     for i in range(3):

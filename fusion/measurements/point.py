@@ -12,11 +12,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion.error_model import L, _euler_blocks
+from fusion.error_model import L, _euler_blocks, compiled
 from fusion.rotation import euler2mat
 from fusion.states import Layout
 from fusion.strapdown import _w_in
@@ -80,13 +79,13 @@ def point(
     )
 
 
-@numba.njit(cache=True)
+@compiled
 def has_lever(pt: Point) -> bool:
     """Whether the antenna is away from the IMU (the lever-arm terms are skipped otherwise)."""
     return pt.lever[0] != 0.0 or pt.lever[1] != 0.0 or pt.lever[2] != 0.0
 
 
-@numba.njit(cache=True)
+@compiled
 def arm_rate(pt: Point) -> NDArray:
     """``w_nb x lever``, m/s on body axes: the antenna's velocity relative to the IMU, with
     ``w_nb = w_ib - C_nb^T (W_ie + w_en)`` the body rate relative to the geographic frame."""
@@ -107,7 +106,7 @@ def arm_rate(pt: Point) -> NDArray:
     )
 
 
-@numba.njit(cache=True)
+@compiled
 def attitude_derivatives(pt: Point) -> NDArray:
     """dC_nb/d(psi, theta, gamma) at ``pt.euler``, (3, 3, 3), the first axis the angle."""
     c, dc, e, de = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty((3, 3)), np.empty((3, 3, 3))
