@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.mcap_io import ns_to_seconds, read_mcap, write_mcap
-from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 
 IMU_RATE_HZ = 100
 GNSS_RATE_HZ = 10

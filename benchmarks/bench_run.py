@@ -40,8 +40,8 @@ TARGETS = {"run_s": 10.0, "run_gb": 1.5, "ratio": 4.0, "long_gb": 2.0, "observab
 def long_haul(hours: float, path: Path) -> Path:
     """A smooth long-haul flight at 1 Hz: 15 min at rest, take-off run, climb to 11 km, cruise
     at 250 m/s with a turn every two hours, descent, landing roll, rest (canonical CSV)."""
+    from foundation.units import HOUR, STANDARD_GRAVITY
     from fusion import earth
-    from fusion.units import HOUR, STANDARD_GRAVITY
 
     dense = 10  # samples per second of the integration grid
     total = hours * HOUR
@@ -87,13 +87,13 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
 def bench_flight(csv: Path, tmp: Path) -> dict:
     """Every stage on one flight, in this process: {stage: (s, peak MB so far)}, totals."""
     t_start = time.perf_counter()
+    from foundation.progress import Stages
     from fusion import observability
     from fusion.filter import FilterConfig, default_outage, run_filter
-    from ingest.imu import load_profile
+    from fusion.profile import load_profile
     from ingest.pipeline import ingest
     from recordings.rrd import write
     from replay.commands import parse_duration
-    from replay.progress import Stages
 
     imports_s = time.perf_counter() - t_start
     with Stages(quiet=True) as stages:

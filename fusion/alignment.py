@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from fusion import earth
 from fusion.error_model import sensor_error_jacobian
 from fusion.rotation import mat2euler, wrap_pi
-from ingest.streams import GnssStream
+from fusion.streams import GnssStream
 
 #: a record is stationary while the 10 s mean GNSS ground speed stays below this
 STATIONARY_SPEED_MPS = 0.5

@@ -311,9 +311,9 @@ def verify(
     duration_s : s; sig_kind : kind -> 1-sigma, SI; runs : draws; seed : of the draws; name :
     the motion's
     """
+    from fusion.profile import error_matrix  # the generator's (I + E), so that both agree
     from fusion.states import LAYOUT_33
     from fusion.strapdown import NavState, Strapdown
-    from ingest.imu import error_matrix  # the generator's (I + E), so that both agree
 
     lay = LAYOUT_33
     n_steps = int(round(duration_s * rate_hz))

@@ -29,12 +29,12 @@ from fusion.alignment import Alignment, align, stationary_end
 from fusion.filter_kernel import Records
 from fusion.measurements import MEASUREMENTS, gnss_position, gnss_velocity
 from fusion.measurements.point import point
+from fusion.profile import Profile
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat, mat2euler, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
-from ingest.imu import Profile
-from ingest.streams import Streams
+from fusion.streams import Streams
 
 #: the aircraft counts as airborne this high above its starting height (for the default outage)
 AIRBORNE_HEIGHT_M = 100.0

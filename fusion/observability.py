@@ -427,7 +427,7 @@ def prior_sigma(profile, layout: Layout, lat: float, h: float) -> NDArray:
     }
     out = np.concatenate([np.asarray(sig[b], dtype=float) for b in layout.blocks])
     if np.any(out <= 0.0):
-        from ingest.imu import load_profile
+        from fusion.profile import load_profile
 
         if profile.name == "navigation":
             raise ValueError("the navigation profile has a zero sigma; cannot scale")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from fusion.units import STANDARD_GRAVITY
+from foundation.units import STANDARD_GRAVITY
 
 AXES = ("x", "y", "z")
 MISALIGNMENT_PAIRS = ("xy", "xz", "yx", "yz", "zx", "zy")  #: m_ij: axis i rotated about axis j

@@ -20,8 +20,8 @@ import os
 import re
 from pathlib import Path
 
+from fusion.streams import Streams
 from ingest.segments import split_streams
-from ingest.streams import Streams
 
 #: bytes the user cache folder may hold before its oldest entries go (env REPLAY_CACHE_MAX_GB)
 CACHE_CAP_BYTES = int(float(os.environ.get("REPLAY_CACHE_MAX_GB", "5")) * 1e9)
@@ -58,7 +58,7 @@ def cache_key(
     aircraft: str | None = None,
 ) -> str:
     """The key of one ingest: SHA-256 of its inputs' contents and settings."""
-    from ingest.imu import load_profile
+    from fusion.profile import load_profile
     from ingest.telemetry import load_column_map
 
     profile = load_profile(imu)
@@ -94,8 +94,8 @@ def cache_path(source: Path, imu: str | Path, seed: int, key: str) -> Path:
 def lookup(path: Path, key: str) -> list[Streams] | None:
     """The streams of every segment of the entry at ``path`` if it reads back whole and every
     segment carries ``key``; else None (to be rebuilt)."""
+    from foundation.errors import InputError
     from ingest.mcap_io import read_mcap
-    from replay.errors import InputError
 
     if not path.exists():
         return None

@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.units import FACTORS, STANDARD_GRAVITY
 from fusion import earth
 from fusion.rotation import wrap_pi
-from fusion.units import FACTORS, STANDARD_GRAVITY
 
 #: a held value is stale once the motion moves it this many noise sigmas away
 STALE_SIGMAS = 4.0

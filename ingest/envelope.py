@@ -20,9 +20,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.units import FACTORS, STANDARD_GRAVITY
 from fusion import earth
+from fusion.profile import TRANSPORT, Envelope
 from fusion.rotation import wrap_pi
-from fusion.units import FACTORS, STANDARD_GRAVITY
 from ingest.trajectory import Trajectory
 
 #: the 1 s means slide in steps of this length (s): each step's mean specific force and rate
@@ -31,24 +32,6 @@ from ingest.trajectory import Trajectory
 MEAN_STEP_S = 0.2
 #: averaging window of the specific force and the roll rate (s)
 MEAN_WINDOW_S = 1.0
-
-
-@dataclass(frozen=True)
-class Envelope:
-    """Limits of the reconstructed motion (SI: m/s^2 as multiples of g are given in g here
-    for readability: ``*_g`` in g, ``roll_rate_dps`` in deg/s, distances in m)."""
-
-    forward_g: tuple[float, float] = (-0.5, 0.5)
-    right_g: tuple[float, float] = (-0.2, 0.2)
-    up_g: tuple[float, float] = (0.5, 1.6)
-    roll_rate_dps: float = 15.0
-    load_factor_g: float = 2.5
-    track_median_m: float = 30.0
-    track_p95_m: float = 120.0
-
-
-#: a transport aircraft in normal operation (module docstring)
-TRANSPORT = Envelope()
 
 
 @dataclass(frozen=True)
@@ -131,62 +114,3 @@ def verdict(fig: Figures, env: Envelope = TRANSPORT) -> str:
     if fig.track_p95_m > env.track_p95_m:
         out.append(f"95th percentile {fig.track_p95_m:.0f} m > {env.track_p95_m:g} m off track")
     return "inside" if not out else "outside: " + "; ".join(out)
-
-
-#: ``[envelope]`` keys of a profile: key -> (Envelope field, dimension, a pair of limits?)
-PROFILE_KEYS = {
-    "forward": ("forward_g", "acceleration", True),
-    "right": ("right_g", "acceleration", True),
-    "up": ("up_g", "acceleration", True),
-    "roll_rate": ("roll_rate_dps", "angular rate", False),
-    "load_factor": ("load_factor_g", "acceleration", False),
-    "track_median": ("track_median_m", "length", False),
-    "track_p95": ("track_p95_m", "length", False),
-}
-_EXAMPLE = (
-    '[envelope]\nforward = ["-1 g", "1 g"]\nright = ["-0.5 g", "0.5 g"]\nup = ["-1 g", "6 g"]\n'
-    'roll_rate = "200 deg/s"\nload_factor = "6 g"\ntrack_median = "30 m"\ntrack_p95 = "120 m"'
-)
-
-
-def from_table(table: dict, path) -> Envelope:
-    """An :class:`Envelope` from a profile's ``[envelope]`` table (missing keys: transport's).
-
-    Accelerations are quoted (``"1.5 g"``, ``"3 m/s^2"``), the roll rate as an angular rate,
-    the track distances as lengths; forward, right and up as ``[low, high]``.
-    """
-    from fusion.units import QuantityError, parse_quantity
-    from replay.errors import InputError
-
-    scale = {"acceleration": STANDARD_GRAVITY, "angular rate": FACTORS["deg/s"], "length": 1.0}
-    values: dict[str, object] = {}
-    for key, raw in table.items():
-        if key not in PROFILE_KEYS:
-            raise InputError(
-                f"unknown key '{key}' in [envelope].",
-                f"Known keys: {', '.join(PROFILE_KEYS)}; for example\n{_EXAMPLE}",
-                path=path,
-                where=f"[envelope] {key}",
-            )
-        name, dim, pair = PROFILE_KEYS[key]
-        items = raw if pair else [raw]
-        if not isinstance(items, list) or len(items) != (2 if pair else 1):
-            raise InputError(
-                f"[envelope] {key} must be {'a list of two quantities' if pair else 'a quantity'}.",
-                f"For example\n{_EXAMPLE}",
-                path=path,
-                where=f"[envelope] {key}",
-            )
-        try:
-            q = [parse_quantity(x, dim) / scale[dim] for x in items]
-        except QuantityError as exc:
-            raise InputError(exc.what, exc.fix, path=path, where=f"[envelope] {key}") from None
-        if pair and not q[0] < q[1]:
-            raise InputError(
-                f"[envelope] {key} has its low limit {q[0]:g} not below its high limit {q[1]:g}.",
-                "Write [low, high].",
-                path=path,
-                where=f"[envelope] {key}",
-            )
-        values[name] = (q[0], q[1]) if pair else q[0]
-    return Envelope(**values)

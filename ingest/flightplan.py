@@ -126,8 +126,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
+from foundation.units import FACTORS, FOOT, STANDARD_GRAVITY
 from fusion import earth
-from fusion.units import FACTORS, FOOT, STANDARD_GRAVITY
 from ingest.kinematics import body_kinematics
 
 DEG = FACTORS["deg"]

@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
+from fusion.profile import Profile
 from fusion.rotation import euler2mat, euler_rate_to_body_rate, wrap_pi
-from ingest.imu import Profile
-from ingest.streams import BaroStream, GnssStream
+from fusion.streams import BaroStream, GnssStream
 from ingest.trajectory import Trajectory
 
 

@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
 from ingest import frames
 from ingest.rawlog import (
     DEFAULT_SIGMA_H_M,
@@ -50,7 +51,6 @@ from ingest.rawlog import (
     quaternion_from_euler,
     read_bytes,
 )
-from replay.errors import InputError
 
 GYRO = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
 ACCEL = ("accel_x_mps2", "accel_y_mps2", "accel_z_mps2")

@@ -1,5 +1,5 @@
 """A real IMU + GNSS log (:class:`~ingest.rawlog.RawLog`, from :mod:`ingest.ulog` or
-:mod:`ingest.imu_csv`) to :class:`~ingest.streams.Streams`, with the checks that need the
+:mod:`ingest.imu_csv`) to :class:`~fusion.streams.Streams`, with the checks that need the
 resampled record.
 
 Here the IMU increments are *measured*, not synthesised: the filter replays the log's own
@@ -49,7 +49,7 @@ Without a reference attitude the filter needs a stationary start to align on (it
 airborne without an attitude): such a log is rejected unless it starts at rest, long enough,
 with gyros that resolve the Earth's rotation.
 
-Errors (:class:`replay.errors.InputError`, naming the file, what is wrong and what to do): no
+Errors (:class:`foundation.errors.InputError`, naming the file, what is wrong and what to do): no
 overlap of IMU and GNSS, too few fixes inside the IMU record, an IMU dropout longer than
 ``MAX_IMU_GAP_S``, impossible rates, specific forces that do not show gravity on the down axis,
 a gyro turning a different amount than the autopilot's attitude, no way to start.
@@ -64,10 +64,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-import replay
+import foundation
+from foundation.errors import InputError
+from foundation.units import STANDARD_GRAVITY
 from fusion import earth
 from fusion.rotation import wrap_pi
-from fusion.units import STANDARD_GRAVITY
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.rawlog import (
     MAX_GYRO_RPS,
     MIN_FIXES,
@@ -76,9 +78,7 @@ from ingest.rawlog import (
     euler_from_quaternion,
     utc_text,
 )
-from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.telemetry import UP_FORCE_RANGE
-from replay.errors import InputError
 
 #: s; an IMU dropout longer than this cannot be bridged by holding the last rate
 MAX_IMU_GAP_S = 0.5
@@ -375,7 +375,7 @@ def _grid_span(log: RawLog) -> tuple[float, float]:
 
 
 def log_to_streams(log: RawLog, rate_hz: float = 100.0) -> tuple[Streams, list[str]]:
-    """Resample a :class:`RawLog` into :class:`~ingest.streams.Streams` (module docstring).
+    """Resample a :class:`RawLog` into :class:`~fusion.streams.Streams` (module docstring).
 
     Returns
     -------
@@ -479,7 +479,7 @@ def log_to_streams(log: RawLog, rate_hz: float = 100.0) -> tuple[Streams, list[s
     metadata = {
         "run": {
             "tool": "replay",
-            "version": replay.__version__,
+            "version": foundation.__version__,
             "seed": None,
             "rate_hz": rate_hz,
             "input": str(log.source),
@@ -548,11 +548,11 @@ def read_imu_log(path: str | Path, kind: str, rate_hz: float = 100.0, stages=Non
         As stored in MCAP (:func:`ingest.mcap_io.as_stored`).
     report : ingest.pipeline.IngestReport
     """
+    from foundation.progress import Stages
     from ingest.imu_csv import read_imu_csv
     from ingest.mcap_io import as_stored
     from ingest.pipeline import IngestReport
     from ingest.ulog import read_ulog
-    from replay.progress import Stages
 
     stages = stages or Stages(quiet=True)
     reader = {"ulog": read_ulog, "imu-csv": read_imu_csv}[kind]

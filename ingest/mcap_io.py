@@ -76,9 +76,9 @@ from mcap.summary import Summary
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from numpy.typing import NDArray
 
-from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
-from replay.atomic import atomic_output
-from replay.errors import InputError
+from foundation.atomic import atomic_output
+from foundation.errors import InputError
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 
 __all__ = [
     "as_stored",

@@ -11,22 +11,22 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-import replay
+import foundation
 from fusion import earth
+from fusion.profile import TRANSPORT, Envelope, Profile, load_profile
 from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS
+from fusion.streams import ImuStream, Streams, TruthStream
 from ingest.attitude import derive_attitude
-from ingest.envelope import TRANSPORT, Envelope
 from ingest.gnss import simulate_gnss
-from ingest.imu import ImuSimulator, Profile, draw_errors, load_profile
+from ingest.imu import ImuSimulator, draw_errors
 from ingest.mcap_io import as_stored
 from ingest.reconstruction import Reconstruction, reconstruct
-from ingest.streams import ImuStream, Streams, TruthStream
 from ingest.trajectory import FitSettings, Trajectory
 
 if TYPE_CHECKING:
     from ingest.telemetry import Telemetry
-from replay.progress import Stages
+from foundation.progress import Stages
 
 #: steps synthesised at once; fixed so that a seed gives the same noise whatever the flight
 BLOCK_STEPS = 1 << 16
@@ -172,7 +172,7 @@ def build_streams(
     metadata = {
         "run": {
             "tool": "replay",
-            "version": replay.__version__,
+            "version": foundation.__version__,
             "seed": seed,
             "rate_hz": rate_hz,
             "input": str(tel.source),
@@ -214,9 +214,9 @@ def ingest(
     stages: Stages | None = None,
 ) -> tuple[Streams, IngestReport]:
     """Read ``csv``, synthesise the streams, write them to ``out`` (default: beside the input)."""
+    from foundation.atomic import refuse_input_as_output
     from ingest.mcap_io import write_mcap
     from ingest.telemetry import read_telemetry
-    from replay.atomic import refuse_input_as_output
 
     out = Path(out) if out is not None else Path(csv).with_suffix(".mcap")
     refuse_input_as_output(csv, out)  # before any work
@@ -314,7 +314,7 @@ def columns_digest(columns: str | Path | None) -> str | None:
 
 def _refuse_outputs(source: Path, paths: list[Path], force: bool) -> None:
     """The input is never an output; existing outputs are kept unless ``force``."""
-    from replay.atomic import refuse_existing, refuse_input_as_output
+    from foundation.atomic import refuse_existing, refuse_input_as_output
 
     for path in paths:
         refuse_input_as_output(source, path)

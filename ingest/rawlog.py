@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
+from foundation.units import STANDARD_GRAVITY
 from fusion.rotation import wrap_pi
-from fusion.units import STANDARD_GRAVITY
 from ingest import frames
 from ingest.telemetry import MAX_HEIGHT_M, MAX_SPEED_MPS, MIN_HEIGHT_M
-from replay.errors import InputError
 
 FORMATS = ("auto", "telemetry", "ulog", "imu-csv")
 ULOG_SUFFIXES = (".ulg", ".ulog")

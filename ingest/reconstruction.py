@@ -37,8 +37,9 @@ from numpy.typing import NDArray
 from scipy.interpolate import BSpline
 from scipy.ndimage import maximum_filter1d
 
+from foundation.errors import InputError
+from foundation.units import FACTORS
 from fusion import earth
-from fusion.units import FACTORS
 from ingest.attitude import ATTITUDE, complete_attitude
 from ingest.consistency import (
     STALE_SIGMAS,
@@ -65,7 +66,6 @@ from ingest.trajectory import (
     fit_spline,
     spline_system,
 )
-from replay.errors import InputError
 
 if TYPE_CHECKING:
     from ingest.telemetry import Telemetry

@@ -38,13 +38,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from foundation.errors import InputError
 from fusion.result import Event, RunResult
-from ingest.streams import Streams
+from fusion.streams import Streams
 from ingest.telemetry import Telemetry
-from replay.errors import InputError
 
 if TYPE_CHECKING:
-    from ingest.imu import Profile
+    from fusion.profile import Profile
 
 #: s; the shortest segment worth a filter start (convergence alone takes minutes)
 MIN_SEGMENT_S = 60.0

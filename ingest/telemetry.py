@@ -56,7 +56,7 @@ canonical names or units are errors naming the map file and the key. A unit decl
 
 Validation
 ----------
-Errors (:class:`replay.errors.InputError`, one paragraph naming the file, the line or column,
+Errors (:class:`foundation.errors.InputError`, one paragraph naming the file, the line or column,
 what is wrong and how to fix it): empty file, header only, a header naming a column twice,
 a row with more cells than the header, missing required column, partial group, a cell that is
 not a number (or is infinite) in a column that is read, more than 1 % of the rows incomplete,
@@ -99,11 +99,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
+from foundation.units import STANDARD_GRAVITY, QuantityError, parse_quantity, unit_factor
 from fusion import earth
 from fusion.rotation import wrap_2pi, wrap_pi
-from fusion.units import STANDARD_GRAVITY, QuantityError, parse_quantity, unit_factor
 from ingest import frames
-from replay.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ Damage: pyulog reads a damaged log up to the damage and resynchronises after it;
 timestamps jump out of order there (garbage read as a time) are dropped with a warning; what
 still goes backwards is an error naming the topic.
 
-Errors (:class:`replay.errors.InputError`): missing or unreadable file, not a ULog (or damaged
+Errors (:class:`foundation.errors.InputError`): missing or unreadable file, not a ULog (or damaged
 beyond parsing), no IMU topic or fields, an IMU logged too slowly, no GNSS at all (no topic, no
 messages, or no 3-D fix), too few samples, time going backwards, positions out of range.
 """
@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
 from fusion.rotation import wrap_pi
 from ingest import frames
 from ingest.imu_csv import read_imu_csv
@@ -75,7 +76,6 @@ from ingest.rawlog import (
     spikes,
 )
 from ingest.ulog_imu import US, read_imu
-from replay.errors import InputError
 
 #: the readers and the resampling, by the names the rest of the project imports from here
 __all__ = [

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
 from ingest import frames
 from ingest.rawlog import (
     MAX_ACCEL_MPS2,
@@ -28,7 +29,6 @@ from ingest.rawlog import (
     listing,
     spikes,
 )
-from replay.errors import InputError
 
 if TYPE_CHECKING:
     from ingest.ulog import _Topics

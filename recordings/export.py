@@ -41,6 +41,8 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from foundation.atomic import atomic_output, refuse_existing, refuse_input_as_output
+from foundation.errors import InputError
 from fusion.states import BLOCKS
 from recordings import (
     ERROR,
@@ -63,8 +65,6 @@ from recordings import (
 from recordings.reader import Recording
 from recordings.report import open_run
 from recordings.rrd import NEES, NEES_BOUNDS
-from replay.atomic import atomic_output, refuse_existing, refuse_input_as_output
-from replay.errors import InputError
 
 TIME_COLUMN = "flight_time_s"
 SMOOTHER = "smoother"

@@ -32,8 +32,8 @@ from numpy.typing import NDArray
 from rerun.catalog import Schema
 from rerun.chunk import RrdReader
 
+from foundation.errors import InputError
 from recordings import EVENTS, METADATA, TIMELINE
-from replay.errors import InputError
 
 SCALARS = "Scalars:scalars"
 SERIES_NAMES = ("SeriesLines:names", "SeriesPoints:names")

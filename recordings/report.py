@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from foundation.errors import InputError
 from fusion.summary import CONFIDENCE, Figures, InstrumentFinal, SummaryInputs, figures
 from recordings import APPLICATION_ID, ERROR, FILTER, METADATA, RADIAL, filter_path, nav_error_path
 from recordings.reader import Recording
 from recordings.rrd import NEES
-from replay.errors import InputError
 
 #: the nav_error entities of the N, H, E position errors, and of velocity and attitude
 POSITION_NHE = ("latitude", "height", "longitude")

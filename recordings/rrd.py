@@ -24,7 +24,8 @@ import pyarrow as pa
 import rerun as rr
 from numpy.typing import NDArray
 
-import replay
+import foundation
+from foundation.atomic import atomic_output
 from fusion import earth, summary
 from fusion.result import FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat
@@ -61,7 +62,6 @@ from recordings import (
     nav_path,
 )
 from recordings import blueprint as bp
-from replay.atomic import atomic_output
 
 TENSOR_DTYPE = np.float32  #: covariance and correlation: half the bytes of float64, ample to view
 #: The member of rerun's tensor-buffer union for each element type (as its serializer names them).
@@ -109,7 +109,7 @@ def write(
     run : RunResult
         The replay to record.
     path : str or Path
-        The ``.rrd`` to write. It appears only once complete (see :func:`replay.atomic`).
+        The ``.rrd`` to write. It appears only once complete (see :mod:`foundation.atomic`).
     force : bool
         Overwrite an existing file.
     recording_id : str, optional
@@ -266,7 +266,7 @@ def metadata(run: RunResult) -> dict[str, object]:
     layout = run.filt.layout
     return {
         "format_version": FORMAT_VERSION,
-        "tool": {"name": "replay", "version": replay.__version__, "rerun_sdk": rr.__version__},
+        "tool": {"name": "replay", "version": foundation.__version__, "rerun_sdk": rr.__version__},
         "properties": run.properties,
         "timings": run.timings,
         "outages": [[float(a), float(b)] for a, b in run.outages],

@@ -1,8 +1,12 @@
 """replay: flight-log replay of an integrated INS/GNSS.
 
-Packages: ``ingest`` (telemetry to 100 Hz truth, IMU and GNSS in MCAP), ``fusion`` (strapdown
-INS, error model, closed-loop Kalman filter), ``recordings`` (Rerun ``.rrd``), ``replay`` (the
-command line). Conventions are stated once, in :mod:`fusion`.
+Packages, in layers (each imports only those below it; :mod:`foundation` has the diagram):
+``replay`` (the command line), ``recordings`` (Rerun ``.rrd``), ``ingest`` (telemetry to 100 Hz
+truth, IMU and GNSS in MCAP), ``fusion`` (strapdown INS, error model, closed-loop Kalman
+filter), ``foundation`` (errors, atomic outputs, units, progress). Conventions are stated once,
+in :mod:`fusion`.
 """
 
-__version__ = "0.1.0"
+from foundation import __version__
+
+__all__ = ["__version__"]

@@ -8,9 +8,9 @@ import sys
 import traceback
 from pathlib import Path
 
+from foundation.atomic import terminate_as_interrupt
+from foundation.errors import InputError
 from replay import __version__, options
-from replay.atomic import terminate_as_interrupt
-from replay.errors import InputError
 from replay.options import FILTER_OPTIONS
 
 

@@ -11,17 +11,17 @@ import numpy as np
 from rich.console import Console
 from rich.markup import escape
 
+from foundation.atomic import output_path, refuse_existing, refuse_input_as_output
+from foundation.errors import InputError
+from foundation.progress import Stages, console, table
 from fusion import observability
 from fusion.alignment import stationary_end
 from fusion.filter import FilterConfig, default_outage, outage_problem, outage_span, run_filter
+from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
+from fusion.streams import Streams
 from fusion.summary import Figures, run_figures
-from ingest.imu import Profile, load_profile
 from ingest.pipeline import IngestReport, ingest_segments
-from ingest.streams import Streams
-from replay.atomic import output_path, refuse_existing, refuse_input_as_output
-from replay.errors import InputError
-from replay.progress import Stages, console, table
 
 #: the IMU rate ``replay run`` ingests at (``replay ingest --rate`` may choose another)
 DEFAULT_RATE_HZ = 100.0
@@ -299,7 +299,7 @@ def cmd_run(args) -> int:
 
         with stages.stage("recording", 1):
             if smoothed is not None:
-                from fusion.smoother import write_recording
+                from recordings.smoother import write_recording
 
                 write_recording(result, smoothed, out, force=True)
             else:
@@ -316,7 +316,7 @@ def cmd_run(args) -> int:
     outputs["recording"] = _size(out)
     run_summary(result, stages.timings | {"total (wall)": total}, outputs)
     if smoothed is not None:
-        from fusion.smoother import summary_rows
+        from recordings.smoother import summary_rows
 
         rows = summary_rows(result.properties["smoother"]["outages"])
         console.print(table("RTS smoother against the filter", ["", "filter", "smoother"], rows))

@@ -58,7 +58,6 @@ import itertools
 import json
 import math
 import os
-import re
 import time
 import tomllib
 import traceback
@@ -68,9 +67,9 @@ from pathlib import Path
 
 import numpy as np
 
+from foundation.atomic import output_path, refuse_existing
+from foundation.errors import InputError
 from replay import options
-from replay.atomic import output_path, refuse_existing
-from replay.errors import InputError
 
 #: the four variants of the method's comparison (section 8)
 STANDARD_VARIANTS = tuple(
@@ -689,7 +688,7 @@ def _csv_value(v) -> str:
 
 def write_csv(path: str | Path, rows: list[dict], force: bool = True) -> Path:
     """The rows in :data:`COLUMNS` order (floats with full precision), written atomically."""
-    from replay.atomic import atomic_output
+    from foundation.atomic import atomic_output
 
     with atomic_output(path, force=force) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
@@ -718,7 +717,7 @@ def run_progress(total: int, quiet: bool = False) -> Iterator[Callable[[int, int
         TimeRemainingColumn,
     )
 
-    from replay.progress import console
+    from foundation.progress import console
 
     progress = Progress(
         TextColumn("runs"),
@@ -817,7 +816,7 @@ def paired_table(rows: list[dict], pairs=CLAIM_PAIRS):
     outage end is smaller, the median and geometric-mean ratio, and a two-sided sign test."""
     from scipy.stats import binomtest
 
-    from replay.progress import table
+    from foundation.progress import table
 
     labels = {r["label"] for r in rows}
     body = []
@@ -845,7 +844,7 @@ def paired_table(rows: list[dict], pairs=CLAIM_PAIRS):
 
 def summary_table(rows: list[dict], labels: list[str], title: str, smooth: bool = False):
     """The rich table of :func:`summarise` (its legend: :data:`TABLE_LEGEND`)."""
-    from replay.progress import table
+    from foundation.progress import table
 
     stats = summarise(rows, labels)
     ref = labels[0]
@@ -921,7 +920,7 @@ class Plan:
 def plan(
     telemetry, configs: list[RunConfig], seeds: list[int], profiles: dict | None = None
 ) -> Plan:
-    from ingest.imu import load_profile
+    from fusion.profile import load_profile
 
     configs = [c.with_label() for c in configs]
     check_outages(telemetry, configs)
@@ -1010,127 +1009,6 @@ def run_compare(
 
         drive(backend, tasks, plan_.telemetry, on_rows)
     return [by_key[r.key] for r in plan_.runs]
-
-
-def _slug(label: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")
-
-
-def write_compare_recording(
-    path: str | Path, rows: list[dict], labels: list[str], force: bool = True
-) -> Path:
-    """One ``.rrd`` to compare the runs, on ``flight_time``.
-
-    ``compare/<config>/runs/seed_<i>``: each run's radial error (m); ``compare/<config>/ensemble``
-    [RMS over runs, RMS of the filters' sigma, 95th percentile] of the radial error, on the
-    steps all runs share; ``compare/ensemble/rms`` and ``compare/ensemble/sigma``: one series
-    per configuration; ``compare/table``: the summary as markdown.
-    """
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    from recordings import TIMELINE
-    from recordings import blueprint as bp
-    from recordings.rrd import lines, new_stream, send_series
-    from replay.atomic import atomic_output
-
-    palette = [
-        [31, 119, 180],
-        [214, 39, 40],
-        [44, 160, 44],
-        [255, 127, 14],
-        [148, 103, 189],
-        [140, 86, 75],
-        [227, 119, 194],
-        [127, 127, 127],
-    ]
-    ens_rms, ens_sig, t_common = {}, {}, None
-    curves = {lab: [r for r in rows if r["label"] == lab and "_curves" in r] for lab in labels}
-    for rs in curves.values():
-        for r in rs:
-            t = r["_curves"]["t"]
-            t_common = t if t_common is None or len(t) < len(t_common) else t_common
-    rec = new_stream("replay-compare", str(hashlib.sha256(json.dumps(labels).encode()).hexdigest()))
-    views_runs, views_ens = [], []
-    with atomic_output(path, force=force) as tmp:
-        try:
-            for i, lab in enumerate(labels):
-                slug = _slug(lab)
-                color = palette[i % len(palette)]
-                for r in curves[lab]:
-                    c = r["_curves"]
-                    send_series(
-                        rec,
-                        f"compare/{slug}/runs/seed_{r['seed']}",
-                        c["t"],
-                        c["radial"],
-                        lines([f"seed {r['seed']}"], [color], width=1.0),
-                    )
-                if curves[lab] and t_common is not None:
-                    n = len(t_common)
-                    rad = np.array([r["_curves"]["radial"][-n:] for r in curves[lab]])
-                    sig = np.array([r["_curves"]["sigma"][-n:] for r in curves[lab]])
-                    ens_rms[lab] = np.sqrt(np.mean(rad**2, 0))
-                    ens_sig[lab] = np.sqrt(np.mean(sig**2, 0))
-                    stack = np.stack([ens_rms[lab], ens_sig[lab], np.percentile(rad, 95, 0)], 1)
-                    send_series(
-                        rec,
-                        f"compare/{slug}/ensemble",
-                        t_common,
-                        stack,
-                        lines(
-                            ["RMS over runs", "RMS filter sigma", "95th percentile"], bp.BAND_COLORS
-                        ),
-                    )
-                views_runs.append(
-                    rrb.TimeSeriesView(origin=f"/compare/{slug}/runs", name=f"{lab}: runs, m")
-                )
-                views_ens.append(
-                    rrb.TimeSeriesView(
-                        origin=f"/compare/{slug}/ensemble", name=f"{lab}: ensemble vs sigma, m"
-                    )
-                )
-            if ens_rms:
-                names = list(ens_rms)
-                cols = [palette[labels.index(n) % len(palette)] for n in names]
-                for what, data in (("rms", ens_rms), ("sigma", ens_sig)):
-                    send_series(
-                        rec,
-                        f"compare/ensemble/{what}",
-                        t_common,
-                        np.stack([data[n] for n in names], 1),
-                        lines(names, cols),
-                    )
-            rec.log(
-                "compare/table",
-                rr.TextDocument(markdown_table(rows, labels), media_type="text/markdown"),
-                static=True,
-            )
-            blueprint = rrb.Blueprint(
-                rrb.Tabs(
-                    rrb.Vertical(
-                        rrb.TimeSeriesView(
-                            origin="/compare/ensemble/rms", name="RMS radial error over runs, m"
-                        ),
-                        rrb.TimeSeriesView(
-                            origin="/compare/ensemble/sigma", name="RMS of the filters' sigma, m"
-                        ),
-                        rrb.TextDocumentView(origin="/compare/table", name="Summary"),
-                        name="Ensemble",
-                    ),
-                    rrb.Grid(*views_ens, grid_columns=2, name="Spread vs sigma"),
-                    rrb.Grid(*views_runs, grid_columns=2, name="Runs"),
-                    active_tab=0,
-                ),
-                rrb.TimePanel(timeline=TIMELINE),
-                auto_views=False,
-                collapse_panels=False,
-            )
-            rec.save(tmp, default_blueprint=blueprint)
-            rec.flush()
-        finally:
-            rec.disconnect()
-    return Path(path)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1310,8 +1188,9 @@ def _single_outage(args) -> tuple[float, float | None]:
 
 
 def cmd_compare(args) -> int:
+    from foundation.progress import console
     from ingest.telemetry import read_telemetry
-    from replay.progress import console
+    from recordings.studies import write_compare_recording
 
     source = Path(args.input)
     if source.suffix.lower() == ".mcap":
@@ -1346,7 +1225,7 @@ def cmd_compare(args) -> int:
         backend.close()
     wall = time.perf_counter() - t0
     write_csv(csv_out, rows)
-    write_compare_recording(rrd_out, rows, p.labels)
+    write_compare_recording(rrd_out, rows, p.labels, markdown_table(rows, p.labels))
     mismatch = f", data from {data_imu}" if data_imu != args.imu else ""
     title = (
         f"{args.runs} runs (seeds {args.seed}..{args.seed + args.runs - 1}), outage "
@@ -1369,7 +1248,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from replay.progress import console
+    from foundation.progress import console
 
     spec_path = Path(args.spec)
     spec = read_spec(spec_path)

@@ -50,21 +50,21 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.atomic import atomic_output, refuse_existing
+from foundation.errors import InputError
+from foundation.progress import Stages, console, table
 from fusion import error_budget as eb
 from fusion import filter as kf
 from fusion import observability as ob
 from fusion import observability_classes as classes
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.gnss import simulate_gnss
-from ingest.imu import Profile, load_profile
 from ingest.motions import EDGE_MARGIN_S, MOTIONS, motion
 from ingest.pipeline import errors_metadata, synthesise
-from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest.trajectory import Trajectory, fit_trajectory
-from replay.atomic import atomic_output, refuse_existing
-from replay.errors import InputError
-from replay.progress import Stages, console, table
 
 #: the IMU rate of the motion studies, Hz (the system's working rate)
 MOTION_RATE_HZ = eb.IMU_RATE_HZ
@@ -414,53 +414,33 @@ def _print_common_rotation(studies: list[MotionStudy]) -> None:
 
 def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
     """Bar charts of the shares, sigma ratios and singular values per motion, the tables as
-    text."""
-    import rerun as rr
+    text (:func:`recordings.studies.write_study`)."""
+    from recordings.studies import write_study
 
-    from recordings.rrd import new_stream
-
-    rec = new_stream("replay-observability", "observability-study")
-    with atomic_output(path, force=force) as tmp:
-        try:
-            rec.save(tmp)
-            names = studies[0].names
-            heads = ["quantity"] + [s.name for s in studies]
-            md = []
-            for which, title in NOTIONS.items():
-                md += [
-                    f"### {title}",
-                    "",
-                    "| " + " | ".join(heads) + " |",
-                    "|" + "---|" * len(heads),
-                ]
-                md += ["| " + " | ".join(r) + " |" for r in class_table(studies, which)]
-                md += [""]
-            md += [f"legend: {legend()}", "", "quantities (bars, in this order):"]
-            md += [f"{i}. {n}" for i, n in enumerate(names)]
-            rec.log(
-                "observability/table",
-                rr.TextDocument("\n".join(md), media_type="text/markdown"),
-                static=True,
-            )
-            for s in studies:
-                base = f"observability/{MOTIONS[s.name].number}_{s.name}"
-                bars = {
-                    "null_share_algebraic": [c.algebraic.null_share for c in s.cells],
-                    "sigma_ratio_noise_free": [c.noise_free_ratio for c in s.cells],
-                    "sigma_ratio_filter": [c.estimability.ratio for c in s.cells],
-                    "log10_singular_values": np.log10(np.maximum(s.spectrum.singular, 1e-300)),
-                }
-                for key, values in bars.items():
-                    rec.log(f"{base}/{key}", rr.BarChart(np.asarray(values)), static=True)
-                lines = [
-                    f"{n}: algebraic {c.algebraic.symbol}, estimability {c.estimability.symbol}"
-                    + (f" ({c.reason()})" if not c.agree else "")
-                    for n, c in zip(names, s.cells, strict=True)
-                ]
-                rec.log(f"{base}/classes", rr.TextDocument("\n".join(lines)), static=True)
-            rec.flush()
-        finally:
-            rec.disconnect()
+    names = studies[0].names
+    heads = ["quantity"] + [s.name for s in studies]
+    md = []
+    for which, title in NOTIONS.items():
+        md += [f"### {title}", "", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+        md += ["| " + " | ".join(r) + " |" for r in class_table(studies, which)]
+        md += [""]
+    md += [f"legend: {legend()}", "", "quantities (bars, in this order):"]
+    md += [f"{i}. {n}" for i, n in enumerate(names)]
+    documents, bars = {"observability/table": "\n".join(md)}, {}
+    for s in studies:
+        base = f"observability/{MOTIONS[s.name].number}_{s.name}"
+        bars |= {
+            f"{base}/null_share_algebraic": [c.algebraic.null_share for c in s.cells],
+            f"{base}/sigma_ratio_noise_free": [c.noise_free_ratio for c in s.cells],
+            f"{base}/sigma_ratio_filter": [c.estimability.ratio for c in s.cells],
+            f"{base}/log10_singular_values": np.log10(np.maximum(s.spectrum.singular, 1e-300)),
+        }
+        documents[f"{base}/classes"] = "\n".join(
+            f"{n}: algebraic {c.algebraic.symbol}, estimability {c.estimability.symbol}"
+            + (f" ({c.reason()})" if not c.agree else "")
+            for n, c in zip(names, s.cells, strict=True)
+        )
+    write_study(path, "replay-observability", documents, bars, force=force)
 
 
 def cmd_observability(args) -> int:
@@ -616,35 +596,18 @@ def cmd_sensitivity(args) -> int:
 
 
 def _sensitivity_rrd(path: Path, responses: list[eb.Response], rows, heads) -> None:
-    import rerun as rr
+    from recordings.studies import write_study
 
-    from recordings.rrd import new_stream
-
-    rec = new_stream("replay-sensitivity", "sensitivity-study")
-    with atomic_output(path, force=True) as tmp:
-        try:
-            rec.save(tmp)
-            md = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
-            md += ["| " + " | ".join(r) + " |" for r in rows]
-            md += ["", "bars: " + ", ".join(responses[0].names)]
-            rec.log(
-                "sensitivity/table",
-                rr.TextDocument("\n".join(md), media_type="text/markdown"),
-                static=True,
-            )
-            for i, r in enumerate(responses):
-                base = f"sensitivity/{i}_{r.label.split()[0]}"
-                rec.log(f"{base}/dr_star_percent", rr.BarChart(r.shares), static=True)
-                totals = eb.kind_totals(r.names, r.shares)
-                rec.log(
-                    f"{base}/by_kind_percent",
-                    rr.BarChart(np.array(list(totals.values()))),
-                    static=True,
-                )
-                rec.log(f"{base}/label", rr.TextDocument(r.label), static=True)
-            rec.flush()
-        finally:
-            rec.disconnect()
+    md = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    md += ["", "bars: " + ", ".join(responses[0].names)]
+    documents, bars = {"sensitivity/table": "\n".join(md)}, {}
+    for i, r in enumerate(responses):
+        base = f"sensitivity/{i}_{r.label.split()[0]}"
+        bars[f"{base}/dr_star_percent"] = r.shares
+        bars[f"{base}/by_kind_percent"] = list(eb.kind_totals(r.names, r.shares).values())
+        documents[f"{base}/label"] = r.label
+    write_study(path, "replay-sensitivity", documents, bars)
 
 
 def motion_names(text: str) -> list[str]:

@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from fusion.units import QuantityError, parse_quantity
-from replay.errors import InputError
+from foundation.errors import InputError
+from foundation.units import QuantityError, parse_quantity
 
 
 @dataclass(frozen=True)

@@ -189,7 +189,7 @@ def build_control(name: str, bases: Bases, folder: Path) -> Built:
     if name == "csv":
         return Built(["ingest", _copy(bases.air_csv, folder), "-o", "out.mcap"], ["out.mcap"])
     if name == "profile":
-        _copy(Path(__file__).parents[1] / "ingest/profiles/navigation.toml", folder, "p/my.toml")
+        _copy(Path(__file__).parents[1] / "fusion/profiles/navigation.toml", folder, "p/my.toml")
         src = _copy(bases.air_csv, folder)
         return Built(
             ["run", src, "--imu", "p/my.toml", "--outage", "30s", "-o", "out.rrd"],
@@ -414,7 +414,7 @@ def build_profile(case: Case, bases: Bases, folder: Path) -> Built:
     rng = case.rng()
     note: list[str] = []
     base = rng.choice(["navigation", "navigation", "mems", "tactical"])
-    text = (Path(__file__).parents[1] / f"ingest/profiles/{base}.toml").read_text()
+    text = (Path(__file__).parents[1] / f"fusion/profiles/{base}.toml").read_text()
     prof = folder / "prof" / "my.toml"
     prof.parent.mkdir()
     prof.write_text(mutate_profile(rng, text, note), encoding="utf-8", errors="replace")
@@ -708,7 +708,7 @@ def build_cli(case: Case, bases: Bases, folder: Path) -> Built:
     rng = case.rng()
     (folder / "adir").mkdir()
     (folder / "p").mkdir()
-    _copy(Path(__file__).parents[1] / "ingest/profiles/navigation.toml", folder, "p/nav.toml")
+    _copy(Path(__file__).parents[1] / "fusion/profiles/navigation.toml", folder, "p/nav.toml")
     (folder / "bad.toml").write_text('[[config]]\nq_scale = "nan"\n')
     (folder / "empty.csv").write_bytes(b"")
     command = rng.choices(

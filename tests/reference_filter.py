@@ -19,6 +19,7 @@ from fusion import earth
 from fusion.error_model import L, Linearisation, keep_index
 from fusion.filter import FilterConfig, Setup, assemble, setup
 from fusion.filter_kernel import Records
+from fusion.profile import Profile, error_matrix
 from fusion.result import RunResult
 from fusion.rotation import (
     body_rate_to_euler_rate,
@@ -31,8 +32,7 @@ from fusion.rotation import (
 )
 from fusion.states import BLOCKS, INSTRUMENT_33, LAYOUT_33, Layout
 from fusion.strapdown import NavState, Strapdown
-from ingest.imu import Profile, error_matrix
-from ingest.streams import Streams
+from fusion.streams import Streams
 
 _POS, _VEL, _ATT = L.index["position"], L.index["velocity"], L.index["attitude"]
 _LON, _LAT, _H = L.pos("position", "lon"), L.pos("position", "lat"), L.pos("position", "h")

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.summary import chi2_band, navigation_nees, outage_metrics
-from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 from replay.cli import main

@@ -43,7 +43,7 @@ import numpy as np
 import pytest
 
 from fusion.filter import FilterConfig, run_filter
-from ingest.imu import load_profile
+from fusion.profile import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 from recordings import rrd

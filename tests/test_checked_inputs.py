@@ -16,13 +16,13 @@ from pathlib import Path
 
 import pytest
 
-from fusion.units import FACTORS, QuantityError, parse_quantity, unit_factor
+from foundation.errors import InputError
+from foundation.units import FACTORS, QuantityError, parse_quantity, unit_factor
+from fusion.profile import load_profile
 from ingest import cache
-from ingest.imu import load_profile
 from ingest.mcap_io import read_mcap
 from replay import options
 from replay.cli import main
-from replay.errors import InputError
 from replay.experiments import parse_config, read_spec
 from tests.conftest import synthetic_flight
 
@@ -187,8 +187,8 @@ def own_flight(short_flight, tmp_path) -> Path:
 
 
 def _run_ingest(source: Path, imu: str = "navigation", rebuild: bool = False):
+    from foundation.progress import Stages
     from replay.commands import load_segments
-    from replay.progress import Stages
 
     with Stages(quiet=True) as stages:
         return load_segments(source, imu, 0, None, stages, rebuild=rebuild)
@@ -302,7 +302,7 @@ def test_sigterm_removes_the_temporary_output(tmp_path) -> None:
     target = tmp_path / "out.rrd"
     code = (
         "import sys, time\n"
-        "from replay.atomic import atomic_output, terminate_as_interrupt\n"
+        "from foundation.atomic import atomic_output, terminate_as_interrupt\n"
         "terminate_as_interrupt()\n"
         "with atomic_output(sys.argv[1]) as tmp:\n"
         "    tmp.write_bytes(b'partial')\n"
@@ -320,7 +320,7 @@ def test_sigterm_removes_the_temporary_output(tmp_path) -> None:
 
 
 def test_stale_temporary_files_of_a_killed_run_are_removed(tmp_path) -> None:
-    from replay.atomic import atomic_output
+    from foundation.atomic import atomic_output
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()

@@ -39,13 +39,13 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from foundation.units import FACTORS
 from fusion import earth
 from fusion.error_model import Linearisation, system_matrix
+from fusion.profile import error_matrix
 from fusion.rotation import mat2euler
 from fusion.states import BLOCKS, INSTRUMENT_33, LAYOUT_33
 from fusion.strapdown import NavState, Strapdown
-from fusion.units import FACTORS
-from ingest.imu import error_matrix
 from ingest.motions import EDGE_MARGIN_S, MOTIONS, motion
 from ingest.trajectory import fit_trajectory
 

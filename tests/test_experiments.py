@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from foundation.errors import InputError
 from replay import experiments as ex
 from replay.cli import main
-from replay.errors import InputError
 
 
 def _read_csv(path: Path) -> list[dict]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.summary import (
     chi2_band,
     horizontal_sigma,
@@ -13,7 +14,6 @@ from fusion.summary import (
     outage_metrics,
     rms_with_gnss,
 )
-from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 
@@ -141,9 +141,9 @@ def test_chi2_band_matches_published_quantiles(dof, runs, lo, hi):
 
 
 def test_heading_from_gyrocompassing_or_the_record_whichever_is_better(telemetry) -> None:
+    from foundation.units import HOUR
     from fusion.filter import gyrocompass_bound, initialise
     from fusion.rotation import wrap_pi
-    from fusion.units import HOUR
 
     lat = float(np.mean(telemetry.lat[:10]))
     # the method's eps_E / (W cos phi): 0.01 deg/h at 51.65 deg is 0.00107 rad

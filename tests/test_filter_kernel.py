@@ -19,7 +19,7 @@ import pytest
 from fusion import error_model, filter_kernel, kalman, measurements
 from fusion.filter import FilterConfig, run_filter
 from fusion.measurements import point
-from ingest.imu import load_profile
+from fusion.profile import load_profile
 from ingest.pipeline import ingest
 from tests.reference_filter import run_filter_reference
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from foundation.units import HOUR
 from fusion import earth
 from fusion.rotation import euler2mat, euler_rate_to_body_rate
-from fusion.units import HOUR
 from ingest import flightplan
 
 ROOT = Path(__file__).resolve().parents[1]

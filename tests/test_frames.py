@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from foundation.units import STANDARD_GRAVITY
 from fusion.rotation import euler2mat
-from fusion.units import STANDARD_GRAVITY
 from ingest import frames
 
 PAIRS = [

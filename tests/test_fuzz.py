@@ -26,7 +26,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ingest.imu import load_profile
+from foundation.errors import InputError
+from fusion.profile import load_profile
 from ingest.segments import split_segments
 from ingest.telemetry import (
     CANONICAL,
@@ -38,7 +39,6 @@ from ingest.telemetry import (
 )
 from ingest.ulog import log_to_streams, read_imu_csv, read_ulog
 from replay.cli import main
-from replay.errors import InputError
 from tests import fuzz_inputs
 from tests.conftest import BUNDLED, ROOT, synthetic_flight
 from tests.fixtures_ulog import imu_csv_from_log, synthetic_log
@@ -197,7 +197,7 @@ def test_fuzz_column_map_toml(tmp_path, base_csv, doc):
 @FUZZ
 @given(data=st.data())
 def test_fuzz_profile_toml(tmp_path, data):
-    text = (ROOT / "ingest/profiles/navigation.toml").read_text().splitlines()
+    text = (ROOT / "fusion/profiles/navigation.toml").read_text().splitlines()
     for _ in range(data.draw(st.integers(1, 4))):
         i = data.draw(st.integers(0, len(text) - 1))
         line = text[i]

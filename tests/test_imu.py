@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from foundation.errors import InputError
+from fusion.profile import PROFILES, load_profile
 from fusion.states import BLOCKS, INSTRUMENT_33
-from ingest.imu import PROFILES, ImuSimulator, _quantise, load_profile
-from replay.errors import InputError
+from ingest.imu import ImuSimulator, _quantise
 
 RNG = np.random.default_rng(7)
 DT = np.full(50, 0.01)

@@ -20,10 +20,10 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
+from foundation.errors import InputError
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
 from ingest import mcap_io
 from ingest.mcap_io import as_stored, describe_layout, ns_to_seconds, read_mcap, write_mcap
-from ingest.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
-from replay.errors import InputError
 
 SEED = 20240611
 STEPS = 3000  # 30 s at 100 Hz

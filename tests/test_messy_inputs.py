@@ -23,11 +23,13 @@ import pandas as pd
 import pytest
 from mcap_ros2.writer import Writer as Ros2Writer
 
+from foundation.errors import InputError
+from foundation.progress import console
+from foundation.units import FACTORS, KNOT, STANDARD_GRAVITY
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.summary import rms_with_gnss
-from fusion.units import FACTORS, KNOT, STANDARD_GRAVITY
 from ingest import frames
-from ingest.imu import load_profile
 from ingest.mcap_io import read_mcap
 from ingest.pipeline import IngestReport, build_streams, fit_motion
 from ingest.segments import split_segments, split_streams
@@ -35,8 +37,6 @@ from ingest.telemetry import read_telemetry
 from ingest.trajectory import FitSettings
 from recordings.reader import load_metadata
 from replay.cli import main
-from replay.errors import InputError
-from replay.progress import console
 from tests.conftest import ROOT, synthetic_flight
 from tests.fixtures_ulog import flight_trajectory, synthetic_log
 
@@ -539,7 +539,7 @@ def test_mcap_from_another_tool(tmp_path, capsys):
     ids=["typo", "unknown-unit"],
 )
 def test_profile_mistakes(tmp_path, synthetic_csv, capsys, old, new, fragment):
-    text = (ROOT / "ingest/profiles/navigation.toml").read_text()
+    text = (ROOT / "fusion/profiles/navigation.toml").read_text()
     bad = tmp_path / "my_imu.toml"
     bad.write_text(text.replace(old, new, 1))
     rejected(

@@ -21,9 +21,9 @@ from fusion import error_budget as eb
 from fusion import observability as ob
 from fusion.error_model import Linearisation, discretise, system_matrix
 from fusion.filter import _measurement
+from fusion.profile import load_profile
 from fusion.states import LAYOUT_15, LAYOUT_33, LAYOUT_ALL, Layout
 from fusion.strapdown import NavState
-from ingest.imu import load_profile
 from replay import observability_cmd as oc
 
 PROFILE = load_profile("navigation")

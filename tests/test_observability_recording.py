@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from fusion import observability as ob
+from fusion.profile import load_profile
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33
-from ingest.imu import load_profile
 from recordings import blueprint as bp
 from recordings import rrd
 from recordings.reader import Recording

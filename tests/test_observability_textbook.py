@@ -26,8 +26,8 @@ from scipy.linalg import expm, null_space, subspace_angles
 from fusion import earth
 from fusion import observability as ob
 from fusion import observability_classes as cl
+from fusion.profile import load_profile
 from fusion.states import LAYOUT_33
-from ingest.imu import load_profile
 from replay import observability_cmd as oc
 
 PROFILE = load_profile("navigation")

@@ -18,16 +18,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from foundation.errors import InputError
+from foundation.units import STANDARD_GRAVITY
 from fusion import earth
-from fusion.units import STANDARD_GRAVITY
+from fusion.profile import load_profile
 from ingest.consistency import local_channels
 from ingest.envelope import TRANSPORT, Envelope, Figures, verdict
-from ingest.imu import load_profile
 from ingest.pipeline import IngestReport, build_streams, fit_motion
 from ingest.reconstruction import estimate_noise, reconstruct
 from ingest.telemetry import read_telemetry
 from ingest.trajectory import FitSettings, fit_trajectory
-from replay.errors import InputError
 from tests.conftest import BUNDLED, synthetic_flight
 
 TRACK = Path(__file__).parent / "data" / "belevingsvlucht.csv"

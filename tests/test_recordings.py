@@ -14,15 +14,15 @@ import pytest
 from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
+from foundation.errors import InputError
+from foundation.units import FACTORS
 from fusion import earth, summary
 from fusion.filter import MEASUREMENTS as FILTER_MEASUREMENTS
 from fusion.result import Event, FilterSeries, NavSeries, RunResult, nav_error
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33, Layout
-from fusion.units import FACTORS
 from recordings import export, report, rrd
 from recordings.reader import Recording, load_tensor
 from replay import cli, commands
-from replay.errors import InputError
 
 STEPS = 300
 SEED = 20240607

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.result import FilterSeries, NavSeries, RunResult
 from fusion.smoother import as_result, gains, outage_comparison, smooth
 from fusion.states import layout_for
 from fusion.summary import chi2_band, horizontal_sigma, navigation_nees
-from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 

@@ -42,10 +42,10 @@ import pytest
 
 from fusion import earth, observability
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.result import RunResult
 from fusion.states import BLOCKS, LAYOUT_33
 from fusion.summary import run_figures
-from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 from recordings import NAV_QUANTITIES, rrd

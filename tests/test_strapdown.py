@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fusion import earth
+from fusion.profile import load_profile
 from fusion.rotation import euler2mat
 from fusion.strapdown import NavState, Strapdown, _integrate
-from ingest.imu import load_profile
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 from tests.conftest import synthetic_flight

@@ -12,7 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fusion.units import FACTORS, FOOT, KNOT, STANDARD_GRAVITY
+from foundation.errors import InputError
+from foundation.units import FACTORS, FOOT, KNOT, STANDARD_GRAVITY
 from ingest import frames
 from ingest.telemetry import (
     CANONICAL,
@@ -21,7 +22,6 @@ from ingest.telemetry import (
     read_telemetry,
     shipped_maps,
 )
-from replay.errors import InputError
 
 EARTH_RADIUS_M = 6371e3  # spherical approximation, ample for a synthetic track
 FT_PER_MIN = FACTORS["ft/min"]

@@ -11,12 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pyulog import ULog
 
+from foundation.errors import InputError
 from fusion import earth
 from fusion.filter import FilterConfig, run_filter
+from fusion.profile import load_profile
 from fusion.rotation import euler2mat
 from fusion.summary import rms_with_gnss
 from ingest import frames
-from ingest.imu import load_profile
 from ingest.mcap_io import read_mcap
 from ingest.ulog import (
     PX4_EARTH_RADIUS_M,
@@ -30,7 +31,6 @@ from ingest.ulog import (
     read_ulog,
 )
 from replay.cli import main
-from replay.errors import InputError
 from tests.fixtures_ulog import (
     GEOID_SEPARATION_M,
     Topic,

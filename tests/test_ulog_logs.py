@@ -20,7 +20,7 @@ from fusion.alignment import (
     rest_at_start,
     stationary_end,
 )
-from ingest.streams import GnssStream
+from fusion.streams import GnssStream
 from ingest.ulog import read_imu_log, read_ulog
 from replay.cli import main
 from tests.fixtures_ulog import (
@@ -199,8 +199,8 @@ def test_log_at_rest_is_not_refused_on_its_noise(traj, tmp_path, capsys):
 
 def test_deg_per_s_gyro_is_still_refused_where_the_log_turns(traj, tmp_path):
     """The unit check keeps deciding on a log that turns (the 90 deg turn of the flight)."""
+    from foundation.errors import InputError
     from ingest.log_streams import log_to_streams
-    from replay.errors import InputError
 
     synthetic_log(tmp_path / "turn.ulg", window=(440.0, 560.0), traj=traj)
     raw = read_ulog(tmp_path / "turn.ulg")

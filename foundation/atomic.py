@@ -8,7 +8,7 @@ import signal
 from collections.abc import Iterator
 from pathlib import Path
 
-from replay.errors import InputError
+from foundation.errors import InputError
 
 
 def refuse_input_as_output(source: str | Path, out: str | Path) -> None:

@@ -1,4 +1,5 @@
-"""The streams that ingest writes to MCAP and fusion reads back: plain numpy arrays, by name.
+"""The streams that ingest writes to MCAP and fusion reads back: plain numpy arrays, by name
+(the data contract between the two, so it lives in the lower layer).
 
 Times are seconds since the first telemetry sample (the MCAP log time is the same in
 nanoseconds). IMU increment k covers ``[truth.t[k], truth.t[k+1]]`` and is stamped at its end,
