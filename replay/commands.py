@@ -6,6 +6,7 @@ import json
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from rich.console import Console
@@ -21,7 +22,9 @@ from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
 from fusion.streams import Streams
 from fusion.summary import Figures, run_figures
-from ingest.pipeline import IngestReport, ingest_segments
+
+if TYPE_CHECKING:  # the pipeline (and its spline fitting) is imported only when ingesting
+    from ingest.pipeline import IngestReport
 
 #: the IMU rate ``replay run`` ingests at (``replay ingest --rate`` may choose another)
 DEFAULT_RATE_HZ = 100.0
@@ -90,6 +93,8 @@ def load_segments(
         if parts is not None:
             return [(s, None) for s in parts], _where(parts, mcap, "reused")
     mcap.parent.mkdir(parents=True, exist_ok=True)
+    from ingest.pipeline import ingest_segments
+
     made = ingest_segments(
         source,
         mcap,
@@ -370,6 +375,8 @@ def cmd_ingest(args) -> int:
     refuse_existing(out, args.force)
     t0 = time.perf_counter()
     with Stages(quiet=args.quiet) as stages:
+        from ingest.pipeline import ingest_segments
+
         parts = ingest_segments(
             source,
             out,
