@@ -23,25 +23,25 @@ NAMES = ("baro/h",)
 BLOCKS = ("position", "baro_bias")
 
 
-@compiled(inline="always")
+@compiled
 def predict(pt: Point) -> NDArray:
     """The baro reading predicted by the INS and the offset estimate, (1,) m."""
     return np.array([pt.pos[2] + pt.acc[BARO]])
 
 
-@compiled(inline="always")
+@compiled
 def residual(pt: Point, data: NDArray, z: NDArray) -> None:
     """z (1,) = h_INS - (baro - offset estimate), m."""
     z[0] = pt.pos[2] - (data[0] - pt.acc[BARO])
 
 
-@compiled(inline="always")
+@compiled
 def jacobian(pt: Point, h: NDArray) -> None:
     """d z / d(error state) into the row ``h`` (1, n) (zero on entry)."""
     h[0, pt.col[H]], h[0, pt.col[BARO]] = 1.0, -1.0
 
 
-@compiled(inline="always")
+@compiled
 def noise(data: NDArray, r_factor: float, r: NDArray) -> None:
     """R (1, 1): the baro's 1-sigma ``data[1]`` squared, times the tuning's factor."""
     r[0, 0] = data[1] ** 2 * r_factor

@@ -29,14 +29,14 @@ NAMES = ("position/north", "position/up", "position/east")
 BLOCKS = ("position", "attitude")
 
 
-@compiled(inline="always")
+@compiled
 def metres(pt: Point) -> tuple[float, float]:
     """Metres per radian of latitude (M + h) and of longitude ((N + h) cos phi) at ``pt``."""
     m_r, n_r = _radii(pt.pos[0])
     return m_r + pt.pos[2], (n_r + pt.pos[2]) * np.cos(pt.pos[0])
 
 
-@compiled(inline="always")
+@compiled
 def predict(pt: Point) -> NDArray:
     """The antenna's position predicted by the INS, (3,) [lat rad, lon rad, h m]."""
     out = pt.pos.copy()
@@ -72,7 +72,7 @@ def jacobian(pt: Point, h: NDArray) -> None:
                 h[i, col[ATT + k]] = dcm[k, i] @ pt.lever
 
 
-@compiled(inline="always")
+@compiled
 def noise(data: NDArray, r_factor: float, r: NDArray) -> None:
     """R (3, 3): the fix's 1-sigma ``data[3:6]`` squared, times the tuning's factor."""
     for i in range(3):

@@ -24,7 +24,7 @@ NAMES = ("velocity/north", "velocity/up", "velocity/east")
 BLOCKS = ("velocity", "attitude")
 
 
-@compiled(inline="always")
+@compiled
 def predict(pt: Point) -> NDArray:
     """The antenna's velocity predicted by the INS, (3,) m/s on (N, H, E)."""
     out = pt.vel.copy()
@@ -57,7 +57,7 @@ def jacobian(pt: Point, h: NDArray) -> None:
                 h[i, col[ATT + k]] = dcm[k, i] @ rate
 
 
-@compiled(inline="always")
+@compiled
 def noise(data: NDArray, r_factor: float, r: NDArray) -> None:
     """R (3, 3): the fix's 1-sigma ``data[3:6]`` squared, times the tuning's factor."""
     for i in range(3):

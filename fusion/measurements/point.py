@@ -79,7 +79,7 @@ def point(
     )
 
 
-@compiled(inline="always")
+@compiled
 def has_lever(pt: Point) -> bool:
     """Whether the antenna is away from the IMU (the lever-arm terms are skipped otherwise)."""
     return pt.lever[0] != 0.0 or pt.lever[1] != 0.0 or pt.lever[2] != 0.0
