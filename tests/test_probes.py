@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from replay import experiments
+from replay import backends, experiments
 from replay.cli import main
 from tests import fuzz_inputs
 from tests.conftest import ROOT
@@ -97,7 +97,7 @@ def test_compare_refuses_outages_outside_the_flight(own, tmp_path, capsys, monke
 def test_sweep_refuses_outages_outside_the_flight_before_any_run(
     own, tmp_path, capsys, monkeypatch, defaults, fragment
 ):
-    _no_work(monkeypatch, (experiments, "execute"))
+    _no_work(monkeypatch, (backends, "execute"))
     spec = tmp_path / "spec.toml"
     spec.write_text(f'input = "{own.name}"\nseeds = 1\n[defaults]\n{defaults}')
     results = tmp_path / "res.jsonl"
@@ -138,6 +138,25 @@ def test_sweep_spec_tables_of_the_wrong_type(tmp_path, capsys, line, fragment):
     code, err = run_cli(["sweep", spec, "--quiet"], capsys)
     assert code == 2 and fragment in one_paragraph(err) and "not a" in err, err
     assert not list(tmp_path.glob("spec.*[!l]"))  # no results, no CSV
+
+
+@pytest.mark.parametrize("kind", ["folder", "binary"])
+@pytest.mark.parametrize("command", ["compare --config", "sweep"])
+def test_toml_that_is_a_folder_or_not_text(own, tmp_path, capsys, monkeypatch, command, kind):
+    """``--config adir`` once: IsADirectoryError (found by the fuzz); a binary file: a
+    UnicodeDecodeError."""
+    _no_work(monkeypatch, (experiments, "run_compare"), (experiments, "run_sweep"))
+    toml = tmp_path / "conf.toml"
+    if kind == "folder":
+        toml.mkdir()
+    else:
+        toml.write_bytes(b"\xff\xfe\x00q_scale = 1\n")
+    argv = {
+        "compare --config": ["compare", own, "--runs", "1", "--outage", "60s", "--config", toml],
+        "sweep": ["sweep", toml, "-o", tmp_path / "res.jsonl"],
+    }[command]
+    code, err = run_cli([*argv, "--quiet"], capsys)
+    assert code == 2 and ("folder" if kind == "folder" else "UTF-8") in one_paragraph(err), err
 
 
 # ---------------------------------------------------------------------------------------------
