@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from foundation.errors import InputError
+from replay import backends, runs, sweep_runs
 from replay import experiments as ex
 from replay.cli import main
+from replay.results import ResultLog
 
 
 def _read_csv(path: Path) -> list[dict]:
@@ -61,13 +63,13 @@ def test_compare_extra_config_and_mismatched_data(synthetic_csv, tmp_path) -> No
     assert all(c.imu == "navigation" for c in plan_cfgs)
     from ingest.telemetry import read_telemetry
 
-    p = ex.plan(read_telemetry(synthetic_csv), plan_cfgs[:1] + plan_cfgs[-1:], [5])
-    rows = ex.run_compare(p, ex.make_backend(1), quiet=True)
+    p = sweep_runs.plan(read_telemetry(synthetic_csv), plan_cfgs[:1] + plan_cfgs[-1:], [5])
+    rows = sweep_runs.run_compare(p, backends.make_backend(1), quiet=True)
     assert [r["label"] for r in rows] == ["33 states, theoretical", "33, Q x 3"]
     assert all(r["status"] == "ok" and r["data_imu"] == "navigation-gm" for r in rows)
     # different data profile, different key
     same = ex.replace(plan_cfgs[0], data_imu="navigation")
-    assert ex.plan(p.telemetry, [same], [5]).runs[0].key != p.runs[0].key
+    assert sweep_runs.plan(p.telemetry, [same], [5]).runs[0].key != p.runs[0].key
 
 
 SPEC = """
@@ -94,15 +96,17 @@ def test_sweep_same_numbers_locally_and_on_a_dask_cluster(spec, tmp_path) -> Non
     s = ex.read_spec(spec)
     assert len(s.configs) == 2 and s.seeds == [0, 1]
     local = tmp_path / "local.jsonl"
-    _, rows_local, counts = ex.run_sweep(s, local, ex.make_backend(1), quiet=True)
+    _, rows_local, counts = sweep_runs.run_sweep(s, local, backends.make_backend(1), quiet=True)
     assert counts == {"skipped": 0, "ok": 4, "failed": 0}
     # worker processes: the telemetry and the tasks go over the network, as on a real cluster
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        backend = ex.make_backend(scheduler=cluster.scheduler_address)
+        backend = backends.make_backend(scheduler=cluster.scheduler_address)
         try:
-            _, rows_dask, counts = ex.run_sweep(s, tmp_path / "dask.jsonl", backend, quiet=True)
+            _, rows_dask, counts = sweep_runs.run_sweep(
+                s, tmp_path / "dask.jsonl", backend, quiet=True
+            )
         finally:
             backend.close()
     assert counts["ok"] == 4
@@ -116,18 +120,18 @@ def test_sweep_same_numbers_locally_and_on_a_dask_cluster(spec, tmp_path) -> Non
 def test_sweep_resumes_without_redoing_finished_runs(spec, tmp_path) -> None:
     results = tmp_path / "r.jsonl"
     assert main(["sweep", str(spec), "-o", str(results), "--jobs", "1", "--quiet"]) == 0
-    first = ex.ResultLog(results).read()
+    first = ResultLog(results).read()
     assert len(first) == 4
     # finished: nothing to do
     s = ex.read_spec(spec)
-    _, rows, counts = ex.run_sweep(s, results, ex.make_backend(1), quiet=True)
+    _, rows, counts = sweep_runs.run_sweep(s, results, backends.make_backend(1), quiet=True)
     assert counts == {"skipped": 4, "ok": 0, "failed": 0} and len(rows) == 4
     # interrupted mid-write: drop one run and leave a torn line; only that run is redone
     lines = results.read_text().splitlines(keepends=True)
     results.write_text("".join(lines[:3]) + lines[3][:25])
-    _, rows, counts = ex.run_sweep(s, results, ex.make_backend(1), quiet=True)
+    _, rows, counts = sweep_runs.run_sweep(s, results, backends.make_backend(1), quiet=True)
     assert counts == {"skipped": 3, "ok": 1, "failed": 0}
-    again = ex.ResultLog(results).read()
+    again = ResultLog(results).read()
     assert len(again) == 4 and results.read_text().count("\n") == 4
     assert _numbers(first) == _numbers(again)
     assert (results.with_suffix(".csv")).exists()
@@ -136,20 +140,20 @@ def test_sweep_resumes_without_redoing_finished_runs(spec, tmp_path) -> None:
 def test_failed_runs_are_recorded_and_retried(spec, tmp_path, monkeypatch) -> None:
     results = tmp_path / "f.jsonl"
     s = ex.read_spec(spec)
-    real = ex.run_one
+    real = runs.run_one
 
     def flaky(streams, profile, run, curves=False):
         if run.config.states == 15 and run.seed == 1:
             raise RuntimeError("worker lost")
         return real(streams, profile, run, curves)
 
-    monkeypatch.setattr(ex, "run_one", flaky)
-    _, rows, counts = ex.run_sweep(s, results, ex.make_backend(1), quiet=True)
+    monkeypatch.setattr(runs, "run_one", flaky)
+    _, rows, counts = sweep_runs.run_sweep(s, results, backends.make_backend(1), quiet=True)
     assert counts == {"skipped": 0, "ok": 3, "failed": 1}
     (bad,) = [r for r in rows if r["status"] == "failed"]
     assert "worker lost" in bad["error"]
-    monkeypatch.setattr(ex, "run_one", real)
-    _, rows, counts = ex.run_sweep(s, results, ex.make_backend(1), quiet=True)
+    monkeypatch.setattr(runs, "run_one", real)
+    _, rows, counts = sweep_runs.run_sweep(s, results, backends.make_backend(1), quiet=True)
     assert counts == {"skipped": 3, "ok": 1, "failed": 0}
     assert all(r["status"] == "ok" for r in rows)
 
@@ -187,6 +191,6 @@ def test_grid_and_explicit_configurations(tmp_path) -> None:
 
 def test_two_sweeps_never_append_to_one_file(spec, tmp_path) -> None:
     results = tmp_path / "busy.jsonl"
-    with ex.ResultLog(results).exclusive():
+    with ResultLog(results).exclusive():
         with pytest.raises(InputError, match="another sweep"):
-            ex.run_sweep(ex.read_spec(spec), results, ex.make_backend(1), quiet=True)
+            sweep_runs.run_sweep(ex.read_spec(spec), results, backends.make_backend(1), quiet=True)
