@@ -1,4 +1,5 @@
-"""Benchmark of ingest.mcap_io: write and read a synthetic 3 h flight (1.08 M steps at 100 Hz).
+"""Benchmark of ingest.mcap_write and ingest.mcap_read: write and read a synthetic 3 h flight
+(1.08 M steps at 100 Hz).
 
 Run ``python benchmarks/bench_mcap.py [hours] [--memory]``. Prints wall time, file size and,
 with ``--memory``, the peak of numpy/Python allocations (tracemalloc) of each phase, measured in
@@ -16,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
-from ingest.mcap_io import ns_to_seconds, read_mcap, write_mcap
+from ingest.mcap_read import read_mcap
+from ingest.mcap_schema import ns_to_seconds
+from ingest.mcap_write import write_mcap
 
 IMU_RATE_HZ = 100
 GNSS_RATE_HZ = 10

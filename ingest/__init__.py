@@ -3,6 +3,7 @@
 Modules: ``telemetry`` (CSV reader and column maps), ``frames`` (the only place where NED and
 forward-right-down appear), ``trajectory`` (smoothing splines and the kinematics of the
 consistent motion), ``imu`` (instrument-error profiles and eqs. (10)-(15)), ``gnss`` (fixes,
-velocity, baro), ``mcap_io`` (MCAP writer and reader), ``pipeline`` (the whole stage),
-``flightplan`` (the generator of the bundled ``il96.csv``). Conventions: see :mod:`fusion`.
+velocity, baro), ``mcap_schema``, ``mcap_write``, ``mcap_read`` (the MCAP file: layout, writer,
+reader), ``pipeline`` (the whole stage), ``flightplan`` (the generator of the bundled
+``il96.csv``). Conventions: see :mod:`fusion`.
 """

@@ -95,7 +95,7 @@ def lookup(path: Path, key: str) -> list[Streams] | None:
     """The streams of every segment of the entry at ``path`` if it reads back whole and every
     segment carries ``key``; else None (to be rebuilt)."""
     from foundation.errors import InputError
-    from ingest.mcap_io import read_mcap
+    from ingest.mcap_read import read_mcap
 
     if not path.exists():
         return None

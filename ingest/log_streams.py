@@ -545,12 +545,12 @@ def read_imu_log(path: str | Path, kind: str, rate_hz: float = 100.0, stages=Non
     Returns
     -------
     streams : Streams
-        As stored in MCAP (:func:`ingest.mcap_io.as_stored`).
+        As stored in MCAP (:func:`ingest.mcap_write.as_stored`).
     report : ingest.pipeline.IngestReport
     """
     from foundation.progress import Stages
     from ingest.imu_csv import read_imu_csv
-    from ingest.mcap_io import as_stored
+    from ingest.mcap_write import as_stored
     from ingest.pipeline import IngestReport
     from ingest.ulog import read_ulog
 

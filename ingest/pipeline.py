@@ -20,7 +20,7 @@ from fusion.streams import ImuStream, Streams, TruthStream
 from ingest.attitude import derive_attitude
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, draw_errors
-from ingest.mcap_io import as_stored
+from ingest.mcap_write import as_stored
 from ingest.reconstruction import Reconstruction, reconstruct
 from ingest.trajectory import FitSettings, Trajectory
 
@@ -215,7 +215,7 @@ def ingest(
 ) -> tuple[Streams, IngestReport]:
     """Read ``csv``, synthesise the streams, write them to ``out`` (default: beside the input)."""
     from foundation.atomic import refuse_input_as_output
-    from ingest.mcap_io import write_mcap
+    from ingest.mcap_write import write_mcap
     from ingest.telemetry import read_telemetry
 
     out = Path(out) if out is not None else Path(csv).with_suffix(".mcap")
@@ -254,7 +254,7 @@ def ingest_segments(
     ``cache_key`` goes into each segment's ``run`` metadata (:mod:`ingest.cache`); ``aircraft``
     picks one aircraft of a file holding several (:func:`ingest.telemetry.read_telemetry`).
     """
-    from ingest.mcap_io import write_mcap
+    from ingest.mcap_write import write_mcap
     from ingest.segments import join_streams, split_segments
     from ingest.telemetry import read_telemetry
     from ingest.ulog import detect_format, read_imu_log

@@ -70,7 +70,7 @@ def load_segments(
     ingest`` makes an MCAP of it)."""
     from ingest import cache
     from ingest.log_streams import check_heading
-    from ingest.mcap_io import read_mcap
+    from ingest.mcap_read import read_mcap
     from ingest.segments import split_streams
     from ingest.ulog import detect_format, read_imu_log
 

@@ -20,7 +20,7 @@ from foundation.errors import InputError
 from foundation.units import FACTORS, QuantityError, parse_quantity, unit_factor
 from fusion.profile import load_profile
 from ingest import cache
-from ingest.mcap_io import read_mcap
+from ingest.mcap_read import read_mcap
 from replay import options
 from replay.cli import main
 from replay.experiments import parse_config, read_spec

@@ -1,4 +1,5 @@
-"""ingest.mcap_io: exact round trip, independent decoding, byte layout, errors, atomic writes."""
+"""ingest.mcap_schema, mcap_write, mcap_read: exact round trip, independent decoding, byte
+layout, errors, atomic writes."""
 
 from __future__ import annotations
 
@@ -22,8 +23,10 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 from foundation.errors import InputError
 from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
-from ingest import mcap_io
-from ingest.mcap_io import as_stored, describe_layout, ns_to_seconds, read_mcap, write_mcap
+from ingest import mcap_read, mcap_schema, mcap_write
+from ingest.mcap_read import read_mcap
+from ingest.mcap_schema import describe_layout, ns_to_seconds
+from ingest.mcap_write import as_stored, write_mcap
 
 SEED = 20240611
 STEPS = 3000  # 30 s at 100 Hz
@@ -185,8 +188,8 @@ def test_off_grid_times_move_less_than_half_a_nanosecond_and_stay_equal(tmp_path
 
 def test_as_stored_keeps_times_on_the_grid():
     t = np.arange(100_000) * 0.01 + 1e-13
-    once = ns_to_seconds(mcap_io.seconds_to_ns(t))
-    assert np.array_equal(once, ns_to_seconds(mcap_io.seconds_to_ns(once)))
+    once = ns_to_seconds(mcap_schema.seconds_to_ns(t))
+    assert np.array_equal(once, ns_to_seconds(mcap_schema.seconds_to_ns(once)))
     assert np.abs(once - t).max() <= 0.5e-9
 
 
@@ -250,7 +253,7 @@ def test_invalid_streams_are_refused_before_writing(tmp_path, streams):
 def test_independent_decoder_reads_the_same_values(mcap_file, streams):
     imu = decoded(mcap_file, "/imu")
     assert [m.schema.name for m in imu[:1]] == ["replay_msgs/msg/ImuIncrement"]
-    assert [m.message.log_time for m in imu] == list(mcap_io.seconds_to_ns(streams.imu.t))
+    assert [m.message.log_time for m in imu] == list(mcap_schema.seconds_to_ns(streams.imu.t))
     fields = [flatten(m.decoded_message) for m in imu]
     for pattern in IMU_PATTERNS:
         assert len([k for k in fields[0] if re.search(pattern, k, re.I)]) == 1, pattern
@@ -260,7 +263,7 @@ def test_independent_decoder_reads_the_same_values(mcap_file, streams):
         np.testing.assert_array_equal(col[f"delta_theta_rad.{axis}"], streams.imu.dtheta[:, i])
         np.testing.assert_array_equal(col[f"delta_velocity_mps.{axis}"], streams.imu.dvel[:, i])
     ns = col["stamp.sec"].astype(np.int64) * 10**9 + col["stamp.nanosec"].astype(np.int64)
-    np.testing.assert_array_equal(ns, mcap_io.seconds_to_ns(streams.imu.t))
+    np.testing.assert_array_equal(ns, mcap_schema.seconds_to_ns(streams.imu.t))
 
     truth = [flatten(m.decoded_message) for m in decoded(mcap_file, "/truth")]
     names = [k for k in truth[0] if not k.startswith("stamp.")]
@@ -300,15 +303,15 @@ def test_navsatfix_covariance_is_enu(mcap_file, streams):
         np.testing.assert_array_equal(np.diag(cov), [east * east, north * north, up * up])
         assert np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
         assert fix.position_covariance_type == 2  # COVARIANCE_TYPE_DIAGONAL_KNOWN
-        assert fix.status.status == 0 and fix.header.frame_id == mcap_io.GNSS_FRAME_ID
+        assert fix.status.status == 0 and fix.header.frame_id == mcap_schema.GNSS_FRAME_ID
         assert fix.latitude == np.degrees(gnss.lat[k]) and fix.altitude == gnss.h[k]
 
 
 def test_local_permutation_agrees_with_ingest_frames():
     frames = pytest.importorskip("ingest.frames")
     v = np.random.default_rng(SEED).normal(size=(5, 3))
-    np.testing.assert_array_equal(mcap_io._nhe_to_enu(v), frames.nhe2enu(v))
-    np.testing.assert_array_equal(mcap_io._enu_to_nhe(v), frames.enu2nhe(v))
+    np.testing.assert_array_equal(mcap_schema._nhe_to_enu(v), frames.nhe2enu(v))
+    np.testing.assert_array_equal(mcap_schema._enu_to_nhe(v), frames.enu2nhe(v))
 
 
 def test_cdr_bytes_match_the_mcap_ros2_serialiser(mcap_file):
@@ -347,7 +350,7 @@ def test_message_index_matches_the_mcap_library():
     log_time = np.array([30, 10, 20, 20], dtype=np.uint64)
     offsets = np.array([0, 99, 198, 297], dtype=np.uint64)
     records = sorted(zip(log_time.tolist(), offsets.tolist(), strict=True), key=lambda r: r[0])
-    assert mcap_io._message_index_bytes(7, log_time, offsets) == mcap_io._record_bytes(
+    assert mcap_write._message_index_bytes(7, log_time, offsets) == mcap_write._record_bytes(
         MessageIndex(channel_id=7, records=records)
     )
 
@@ -372,7 +375,7 @@ def test_file_structure_is_standard(small_file, small):
         assert {m.name for m in reader.iter_metadata()} == set(small.metadata)
     # Footer CRC: every byte from the summary start through the footer's summary_offset_start.
     data = small_file.read_bytes()
-    footer_at = len(data) - len(mcap_io.MCAP_MAGIC) - (1 + 8 + 8 + 8 + 4)
+    footer_at = len(data) - len(mcap_schema.MCAP_MAGIC) - (1 + 8 + 8 + 8 + 4)
     start, offsets, crc = struct.unpack_from("<QQI", data, footer_at + 1 + 8)
     assert data[footer_at] == 0x02 and start > 0 and offsets > start
     assert zlib.crc32(data[start : footer_at + 1 + 8 + 8 + 8]) == crc
@@ -432,9 +435,11 @@ def test_describe_layout_documents_every_topic_and_field():
     table = describe_layout()
     for topic in TOPICS:
         assert f"`{topic}`" in table
-    for name in mcap_io._TRUTH_FIELDS + mcap_io._VELOCITY_FIELDS + ("dt_s", "delta_theta_rad"):
+    for name in (
+        mcap_schema._TRUTH_FIELDS + mcap_schema._VELOCITY_FIELDS + ("dt_s", "delta_theta_rad")
+    ):
         assert name in table
-    assert table in mcap_io.__doc__
+    assert table in mcap_schema.__doc__
 
 
 # ---------------------------------------------------------------------------------------------
@@ -504,7 +509,7 @@ def test_mcap_of_another_tool_without_our_topics(tmp_path):
 
 
 def test_mcap_of_another_tool_with_other_schemas(tmp_path):
-    topics = {t: ("sensor_msgs/msg/Imu", "float64 x") for t in mcap_io._REQUIRED}
+    topics = {t: ("sensor_msgs/msg/Imu", "float64 x") for t in mcap_read._REQUIRED}
     path = foreign(tmp_path / "other.mcap", topics)
     refused(path, "sensor_msgs/msg/Imu", "another tool")
 
@@ -537,7 +542,7 @@ def test_a_filtered_file_missing_messages(tmp_path, small_file):
 
 
 def test_a_failing_write_leaves_no_file(tmp_path, monkeypatch, streams):
-    real = mcap_io._compress
+    real = mcap_write._compress
     calls = []
 
     def compress_then_fail(raw, compression):
@@ -546,13 +551,13 @@ def test_a_failing_write_leaves_no_file(tmp_path, monkeypatch, streams):
             raise OSError("No space left on device")
         return real(raw, compression)
 
-    monkeypatch.setattr(mcap_io, "_compress", compress_then_fail)
+    monkeypatch.setattr(mcap_write, "_compress", compress_then_fail)
     target = tmp_path / "out.mcap"
     with pytest.raises(OSError, match="No space"):
         write_mcap(target, streams)
     # it did fail midway, after writing chunks (those queued behind the failing one may have
     # been compressed already: the encoder runs ENCODE_AHEAD chunks ahead of the writer)
-    assert 3 <= len(calls) <= 3 + mcap_io.ENCODE_AHEAD
+    assert 3 <= len(calls) <= 3 + mcap_write.ENCODE_AHEAD
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []  # no temporary file left either
 
@@ -565,7 +570,7 @@ def test_a_failing_write_keeps_the_previous_file(tmp_path, monkeypatch, streams)
     def fail(raw, compression):
         raise OSError("No space left on device")
 
-    monkeypatch.setattr(mcap_io, "_compress", fail)
+    monkeypatch.setattr(mcap_write, "_compress", fail)
     with pytest.raises(OSError):
         write_mcap(target, make_streams(steps=100))
     assert target.read_bytes() == before

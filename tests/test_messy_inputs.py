@@ -30,7 +30,7 @@ from fusion.filter import FilterConfig, run_filter
 from fusion.profile import load_profile
 from fusion.summary import rms_with_gnss
 from ingest import frames
-from ingest.mcap_io import read_mcap
+from ingest.mcap_read import read_mcap
 from ingest.pipeline import IngestReport, build_streams, fit_motion
 from ingest.segments import split_segments, split_streams
 from ingest.telemetry import read_telemetry

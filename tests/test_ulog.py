@@ -18,7 +18,7 @@ from fusion.profile import load_profile
 from fusion.rotation import euler2mat
 from fusion.summary import rms_with_gnss
 from ingest import frames
-from ingest.mcap_io import read_mcap
+from ingest.mcap_read import read_mcap
 from ingest.ulog import (
     PX4_EARTH_RADIUS_M,
     detect_format,

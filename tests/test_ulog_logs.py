@@ -98,7 +98,7 @@ def test_px4_events_sample_replays(tmp_path, capsys):
 
 @needs_shared
 def test_px4_events_sample_ingests_to_mcap_with_its_utc_start(tmp_path, capsys):
-    from ingest.mcap_io import read_mcap
+    from ingest.mcap_read import read_mcap
 
     mcap = tmp_path / "events.mcap"
     assert main(["ingest", str(EVENTS), "-o", str(mcap), "--quiet"]) == 0

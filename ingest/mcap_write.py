@@ -1,0 +1,582 @@
+"""MCAP writer of the ingest streams (:func:`write_mcap`), serialised in bulk; the file's
+layout is in :mod:`ingest.mcap_schema`.
+
+Speed: 3 h at 100 Hz is 2.2 M messages, so the fixed-layout messages are built as numpy
+structured arrays that reproduce the CDR bytes (4-byte encapsulation header ``00 01 00 00``,
+then little-endian fields aligned relative to the payload start), and whole chunks of Message
+records are built, compressed and indexed at once. Each chunk holds one topic (so a reader of
+``/imu`` alone decompresses only ``/imu`` chunks); chunks follow each other in order of their
+first log time. Header, schema, channel, chunk, chunk index, statistics, metadata, summary
+offset and footer records go through the ``mcap`` package's own record classes; only the
+Message and MessageIndex records, millions of them, are laid out here with numpy (the tests
+compare both against the ``mcap`` and ``mcap_ros2`` serialisers byte for byte).
+
+What :func:`as_stored` computes is what :func:`ingest.mcap_read.read_mcap` returns, bit for bit
+(its docstring says how close each value is to what was written).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+import zlib
+from collections import deque
+from collections.abc import Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lz4.frame
+import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from numpy.typing import NDArray
+
+from foundation.atomic import atomic_output
+from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
+from ingest.mcap_schema import (
+    _FRAME_ID_CDR,
+    _TRUTH_FIELDS,
+    _U32,
+    _VELOCITY_FIELDS,
+    BARO_DEF,
+    BARO_DTYPE,
+    BARO_SCHEMA,
+    CDR_LE_ENCAPSULATION,
+    CHUNK_TARGET_BYTES,
+    COMPRESSION_LZ4,
+    COMPRESSION_NONE,
+    COMPRESSION_ZSTD,
+    COVARIANCE_DIAGONAL,
+    COVARIANCE_SIZE,
+    COVARIANCE_TYPE_DIAGONAL_KNOWN,
+    GNSS_VELOCITY_DEF,
+    GNSS_VELOCITY_DTYPE,
+    GNSS_VELOCITY_SCHEMA,
+    IMU_DEF,
+    IMU_DTYPE,
+    IMU_SCHEMA,
+    LIBRARY,
+    MAX_NS,
+    MCAP_MAGIC,
+    MESSAGE_INDEX_FIXED_BYTES,
+    NAVSAT_SERVICE_GPS,
+    NAVSAT_STATUS_FIX,
+    NAVSATFIX_DEF,
+    NAVSATFIX_DTYPE,
+    NAVSATFIX_SCHEMA,
+    NS_PER_S,
+    RECORD_PREFIX_BYTES,
+    TELEMETRY_COLUMNS_KEY,
+    TELEMETRY_DEF,
+    TELEMETRY_SCHEMA,
+    TELEMETRY_TIME_KEY,
+    TOPIC_BARO,
+    TOPIC_GNSS_FIX,
+    TOPIC_GNSS_VELOCITY,
+    TOPIC_IMU,
+    TOPIC_TELEMETRY,
+    TOPIC_TRUTH,
+    TRUTH_DEF,
+    TRUTH_DTYPE,
+    TRUTH_SCHEMA,
+    ZSTD_LEVEL,
+    _nhe_to_enu,
+    _telemetry_dtype,
+    ns_to_seconds,
+    seconds_to_ns,
+)
+
+__all__ = ["as_stored", "write_mcap"]
+
+# --------------------------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Topic:
+    """One channel to write: its schema, record layout, log times and field sources."""
+
+    topic: str
+    schema_name: str
+    definition: str
+    dtype: np.dtype
+    ns: NDArray[np.int64]
+    columns: dict[str, NDArray] = field(default_factory=dict)  # field -> (n, ...) source
+    constants: dict[str, object] = field(default_factory=dict)  # field -> value for every row
+    metadata: dict[str, str] = field(default_factory=dict)
+    channel_id: int = 0
+
+    def records(self, start: int, stop: int) -> NDArray:
+        """Message records ``start:stop`` of this topic, ready to go into a chunk."""
+        rec = np.zeros(stop - start, dtype=self.dtype)  # zeros: padding bytes are defined
+        ns = self.ns[start:stop]
+        rec["opcode"] = Opcode.MESSAGE
+        rec["length"] = self.dtype.itemsize - RECORD_PREFIX_BYTES
+        rec["channel_id"] = self.channel_id
+        rec["sequence"] = np.arange(start, stop, dtype=np.uint32)
+        rec["log_time"] = ns
+        rec["publish_time"] = ns
+        rec["encapsulation"] = CDR_LE_ENCAPSULATION
+        rec["stamp_sec"] = ns // NS_PER_S
+        rec["stamp_nanosec"] = ns % NS_PER_S
+        for name, value in self.constants.items():
+            rec[name] = value
+        for name, source in self.columns.items():
+            rec[name] = source[start:stop]
+        return rec
+
+
+def _times_ns(t: NDArray, what: str) -> NDArray[np.int64]:
+    """Log times in ns, after checking that the times fit an MCAP log time exactly."""
+    t = np.asarray(t, dtype=np.float64)
+    if t.size and not (np.all(np.isfinite(t)) and t.min() >= 0 and t.max() * NS_PER_S < MAX_NS):
+        raise ValueError(f"{what} must be finite, in [0, 104 days) s: cannot write MCAP.")
+    return seconds_to_ns(t)
+
+
+def _check_shape(what: str, value: NDArray, shape: tuple[int, ...]) -> NDArray:
+    value = np.asarray(value, dtype=np.float64)
+    if value.shape != shape:
+        raise ValueError(f"{what} has shape {value.shape}, expected {shape}: cannot write MCAP.")
+    return value
+
+
+def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
+    """Every channel of the file, with its sources checked against the stream layout."""
+    imu, tru, gnss, baro = streams.imu, streams.truth, streams.gnss, streams.baro
+    k, m, g, b = len(imu.t), len(tru.t), len(gnss.t), len(baro.t)
+    topics = [
+        _Topic(
+            TOPIC_IMU,
+            IMU_SCHEMA,
+            IMU_DEF,
+            IMU_DTYPE,
+            _times_ns(imu.t, "imu.t"),
+            {
+                "dt_s": _check_shape("imu.dt", imu.dt, (k,)),
+                "delta_theta_rad": _check_shape("imu.dtheta", imu.dtheta, (k, 3)),
+                "delta_velocity_mps": _check_shape("imu.dvel", imu.dvel, (k, 3)),
+            },
+        ),
+    ]
+    v_n = _check_shape("truth.v_n", tru.v_n, (m, 3))
+    euler = _check_shape("truth.euler", tru.euler, (m, 3))
+    topics.append(
+        _Topic(
+            TOPIC_TRUTH,
+            TRUTH_SCHEMA,
+            TRUTH_DEF,
+            TRUTH_DTYPE,
+            _times_ns(tru.t, "truth.t"),
+            dict(
+                zip(
+                    _TRUTH_FIELDS,
+                    (
+                        np.degrees(_check_shape("truth.lat", tru.lat, (m,))),
+                        np.degrees(_check_shape("truth.lon", tru.lon, (m,))),
+                        _check_shape("truth.h", tru.h, (m,)),
+                        *v_n.T,
+                        *euler.T,
+                    ),
+                    strict=True,
+                )
+            ),
+        )
+    )
+    sigma_pos_enu = _nhe_to_enu(_check_shape("gnss.sigma_pos", gnss.sigma_pos, (g, 3)))
+    covariance = np.zeros((g, COVARIANCE_SIZE))
+    covariance[:, COVARIANCE_DIAGONAL] = sigma_pos_enu**2
+    gnss_ns = _times_ns(gnss.t, "gnss.t")
+    topics.append(
+        _Topic(
+            TOPIC_GNSS_FIX,
+            NAVSATFIX_SCHEMA,
+            NAVSATFIX_DEF,
+            NAVSATFIX_DTYPE,
+            gnss_ns,
+            {
+                "latitude": np.degrees(_check_shape("gnss.lat", gnss.lat, (g,))),
+                "longitude": np.degrees(_check_shape("gnss.lon", gnss.lon, (g,))),
+                "altitude": _check_shape("gnss.h", gnss.h, (g,)),
+                "position_covariance": covariance,
+            },
+            {
+                "frame_id": np.frombuffer(_FRAME_ID_CDR, dtype=np.uint8),
+                "status": NAVSAT_STATUS_FIX,
+                "service": NAVSAT_SERVICE_GPS,
+                "position_covariance_type": COVARIANCE_TYPE_DIAGONAL_KNOWN,
+            },
+        )
+    )
+    vel = _check_shape("gnss.v_n", gnss.v_n, (g, 3))
+    sigma_vel = _check_shape("gnss.sigma_vel", gnss.sigma_vel, (g, 3))
+    topics.append(
+        _Topic(
+            TOPIC_GNSS_VELOCITY,
+            GNSS_VELOCITY_SCHEMA,
+            GNSS_VELOCITY_DEF,
+            GNSS_VELOCITY_DTYPE,
+            gnss_ns,
+            dict(zip(_VELOCITY_FIELDS, (*vel.T, *sigma_vel.T), strict=True)),
+        )
+    )
+    topics.append(
+        _Topic(
+            TOPIC_BARO,
+            BARO_SCHEMA,
+            BARO_DEF,
+            BARO_DTYPE,
+            _times_ns(baro.t, "baro.t"),
+            {
+                "height_m": _check_shape("baro.h", baro.h, (b,)),
+                "sigma_m": _check_shape("baro.sigma", baro.sigma, (b,)),
+            },
+        )
+    )
+    topics.append(_telemetry_topic(streams.telemetry, telemetry_t))
+    return topics
+
+
+def _telemetry_topic(telemetry: Mapping[str, NDArray], telemetry_t: NDArray | None) -> _Topic:
+    columns = list(telemetry)
+    if not all(isinstance(c, str) for c in columns):
+        raise ValueError("telemetry column names must be strings: cannot write MCAP.")
+    values = np.zeros((0, len(columns)))
+    if columns:
+        try:
+            values = np.column_stack([np.asarray(telemetry[c], dtype=np.float64) for c in columns])
+        except ValueError as exc:
+            raise ValueError(f"telemetry columns must be numeric and of one length: {exc}") from exc
+    rows = len(values)
+    if telemetry_t is not None:
+        source, t = "telemetry_t, s since the first telemetry sample", telemetry_t
+    else:
+        # The raw rows carry the file's own time column under the file's own name and unit, so
+        # no column is guessed at: every row is stamped 0 and keeps its order (sequence = row
+        # index) and its values, which is what provenance needs.
+        source, t = "none: every row is stamped 0", np.zeros(rows)
+    dtype, names = _telemetry_dtype(columns)
+    return _Topic(
+        TOPIC_TELEMETRY,
+        TELEMETRY_SCHEMA,
+        TELEMETRY_DEF,
+        dtype,
+        _times_ns(_check_shape("telemetry time", t, (rows,)), "telemetry time"),
+        {"values": values} if columns else {},
+        {"names": np.frombuffer(names, dtype=np.uint8), "values_count": len(columns)},
+        {TELEMETRY_COLUMNS_KEY: json.dumps(columns), TELEMETRY_TIME_KEY: source},
+    )
+
+
+def _metadata_records(metadata: Mapping[str, Mapping]) -> list[Metadata]:
+    """streams.metadata as MCAP Metadata records: one per entry, each value as JSON text."""
+    out = []
+    for name, entry in metadata.items():
+        if not isinstance(name, str) or not isinstance(entry, Mapping):
+            raise ValueError(f"metadata {name!r} must be a str name mapping to a dict.")
+        try:
+            values = {str(k): json.dumps(v) for k, v in entry.items()}
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"metadata {name!r} is not JSON-serialisable: {exc}") from exc
+        out.append(Metadata(name=name, metadata=values))
+    return out
+
+
+def _record_bytes(record: McapRecord) -> bytes:
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+def _message_index_bytes(channel_id: int, log_time: NDArray, offsets: NDArray) -> bytes:
+    """A MessageIndex record: (log time, offset) of each message, sorted by log time."""
+    order = np.argsort(log_time, kind="stable")
+    entries = np.empty((len(order), 2), dtype="<u8")
+    entries[:, 0] = log_time[order]
+    entries[:, 1] = offsets[order]
+    body = entries.size * entries.itemsize
+    head = struct.pack(
+        "<BQHI", Opcode.MESSAGE_INDEX, MESSAGE_INDEX_FIXED_BYTES + body, channel_id, body
+    )
+    return head + entries.tobytes()
+
+
+def _compress(raw: NDArray, compression: str) -> bytes:
+    if compression == COMPRESSION_ZSTD:
+        return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(raw)
+    if compression == COMPRESSION_LZ4:
+        return lz4.frame.compress(raw)
+    return raw.tobytes()
+
+
+#: chunks encoded ahead of the writer (bounds the memory held by finished chunks)
+ENCODE_AHEAD = 4
+
+
+def _encoded_chunks(topics: list[_Topic], plan: list, compression: str) -> Iterator[tuple]:
+    """(topic order, records, compressed bytes, CRC-32 of the records) of each planned chunk,
+    in plan order, encoded on two worker threads: zstd, lz4 and crc32 release the GIL, so
+    compressing the next chunks overlaps writing this one."""
+
+    def encode(item):
+        _, order, start, stop = item
+        rec = topics[order].records(start, stop)
+        raw = rec.view(np.uint8)
+        return order, rec, _compress(raw, compression), zlib.crc32(raw)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        pending: deque = deque()
+        for item in plan:
+            pending.append(pool.submit(encode, item))
+            if len(pending) > ENCODE_AHEAD:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def _write_file(
+    out: io.BufferedWriter, topics: list[_Topic], metadata: list[Metadata], compression: str
+) -> None:
+    """The whole MCAP file: header, schemas, channels, metadata, chunks, summary, footer."""
+    schemas: dict[str, Schema] = {}
+    channels: list[Channel] = []
+    out.write(MCAP_MAGIC)
+    out.write(_record_bytes(Header(profile=Profile.ROS2, library=LIBRARY)))
+    for topic in topics:
+        if topic.schema_name not in schemas:
+            schemas[topic.schema_name] = Schema(
+                id=len(schemas) + 1,
+                name=topic.schema_name,
+                encoding=SchemaEncoding.ROS2,
+                data=topic.definition.encode(),
+            )
+            out.write(_record_bytes(schemas[topic.schema_name]))
+        topic.channel_id = len(channels) + 1
+        channel = Channel(
+            id=topic.channel_id,
+            topic=topic.topic,
+            message_encoding=MessageEncoding.CDR,
+            metadata=topic.metadata,
+            schema_id=schemas[topic.schema_name].id,
+        )
+        channels.append(channel)
+        out.write(_record_bytes(channel))
+
+    metadata_indexes = []
+    for record in metadata:
+        data = _record_bytes(record)
+        metadata_indexes.append(
+            MetadataIndex(offset=out.tell(), length=len(data), name=record.name)
+        )
+        out.write(data)
+
+    # Each topic is cut into chunks of about CHUNK_TARGET_BYTES; the chunks of all topics are
+    # then written in order of their first log time so the file reads roughly in time order.
+    plan = []
+    for order, topic in enumerate(topics):
+        per_chunk = max(1, CHUNK_TARGET_BYTES // topic.dtype.itemsize)
+        for start in range(0, len(topic.ns), per_chunk):
+            stop = min(start + per_chunk, len(topic.ns))
+            plan.append((int(topic.ns[start:stop].min()), order, start, stop))
+    plan.sort()
+
+    chunk_indexes = []
+    counts: dict[int, int] = {}
+    for order, rec, data, crc in _encoded_chunks(topics, plan, compression):
+        topic = topics[order]
+        raw = rec.view(np.uint8)
+        log_time = rec["log_time"]
+        chunk = Chunk(
+            compression=compression,
+            data=data,
+            message_start_time=int(log_time.min()),
+            message_end_time=int(log_time.max()),
+            uncompressed_crc=crc,
+            uncompressed_size=raw.size,
+        )
+        chunk_start = out.tell()
+        chunk_bytes = _record_bytes(chunk)
+        out.write(chunk_bytes)
+        index_start = out.tell()
+        offsets = np.arange(len(rec), dtype=np.uint64) * np.uint64(topic.dtype.itemsize)
+        index_bytes = _message_index_bytes(topic.channel_id, log_time, offsets)
+        out.write(index_bytes)
+        chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=chunk.message_start_time,
+                message_end_time=chunk.message_end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=len(chunk_bytes),
+                message_index_offsets={topic.channel_id: index_start},
+                message_index_length=len(index_bytes),
+                compression=compression,
+                compressed_size=len(data),
+                uncompressed_size=raw.size,
+            )
+        )
+        counts[topic.channel_id] = counts.get(topic.channel_id, 0) + len(rec)
+
+    # The data section CRC is optional (0 = not computed), as with the mcap library's default.
+    out.write(_record_bytes(DataEnd(data_section_crc=0)))
+
+    non_empty = [t.ns for t in topics if len(t.ns)]
+    statistics = Statistics(
+        message_count=sum(counts.values()),
+        schema_count=len(schemas),
+        channel_count=len(channels),
+        attachment_count=0,
+        metadata_count=len(metadata),
+        chunk_count=len(chunk_indexes),
+        message_start_time=min((int(ns.min()) for ns in non_empty), default=0),
+        message_end_time=max((int(ns.max()) for ns in non_empty), default=0),
+        channel_message_counts=counts,
+    )
+    summary_start = out.tell()
+    summary = bytearray()
+    offsets_group = []
+    for opcode, records in (
+        (Opcode.SCHEMA, list(schemas.values())),
+        (Opcode.CHANNEL, channels),
+        (Opcode.STATISTICS, [statistics]),
+        (Opcode.CHUNK_INDEX, chunk_indexes),
+        (Opcode.METADATA_INDEX, metadata_indexes),
+    ):
+        if not records:
+            continue
+        group_start = summary_start + len(summary)
+        for record in records:
+            summary += _record_bytes(record)
+        offsets_group.append(
+            SummaryOffset(
+                group_opcode=opcode,
+                group_start=group_start,
+                group_length=summary_start + len(summary) - group_start,
+            )
+        )
+    summary_offset_start = summary_start + len(summary)
+    for record in offsets_group:
+        summary += _record_bytes(record)
+    # The footer CRC covers the summary and the footer up to the CRC itself (MCAP spec).
+    footer = Footer(summary_start, summary_offset_start, summary_crc=0)
+    unsigned = _record_bytes(footer)[: -_U32.size]
+    footer.summary_crc = zlib.crc32(unsigned, zlib.crc32(summary))
+    out.write(summary)
+    out.write(_record_bytes(footer))
+    out.write(MCAP_MAGIC)
+
+
+def write_mcap(
+    path: str | Path,
+    streams: Streams,
+    *,
+    telemetry_t: NDArray | None = None,
+    compression: str = COMPRESSION_ZSTD,
+) -> None:
+    """Write the streams of one ingest run to an MCAP file, whole or not at all.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file; replaced if it exists. Written to a temporary file beside it first.
+    streams : Streams
+        What ingest produced. Times must be >= 0 s (seconds since the first telemetry sample).
+    telemetry_t : (R,) array, optional
+        Time of each telemetry row, s since the first telemetry sample (``Telemetry.t``).
+        Without it every ``/telemetry`` message is stamped 0 (order and values are kept).
+    compression : {"zstd", "lz4", ""}
+        Chunk compression.
+
+    Raises
+    ------
+    ValueError
+        If the streams are inconsistent (shapes, times) or the metadata is not JSON.
+    """
+    if compression not in (COMPRESSION_ZSTD, COMPRESSION_LZ4, COMPRESSION_NONE):
+        raise ValueError(f"unknown MCAP compression {compression!r}")
+    topics = _topics(streams, telemetry_t)
+    metadata = _metadata_records(streams.metadata)
+    with atomic_output(path) as tmp, open(tmp, "wb") as out:
+        _write_file(out, topics, metadata, compression)
+
+
+def as_stored(streams: Streams) -> Streams:
+    """The streams exactly as :func:`read_mcap` returns them after :func:`write_mcap`.
+
+    An MCAP keeps latitudes and longitudes in degrees and times in whole nanoseconds, so the
+    round trip changes a latitude by at most 1 ulp and an off-grid time by at most 0.5 ns.
+    Working on ``as_stored(streams)`` right after ingest makes a run on fresh streams and a
+    run on the same streams read back from their MCAP bit-identical.
+
+    Parameters
+    ----------
+    streams : Streams
+        Streams as ingest produced them.
+
+    Returns
+    -------
+    Streams
+        New stream objects. Times (on the nanosecond grid), latitudes and longitudes (through
+        degrees) and the GNSS position sigmas (through variances) are new arrays; every other
+        array -- IMU dt and increments, heights, velocities, attitude, the other sigmas and
+        the telemetry columns -- is the input's own array when it is already C-contiguous
+        float64 (the values would not change), otherwise a float64 copy. So the result
+        shares memory with ``streams``: change neither in place. Metadata goes through JSON
+        (new objects).
+    """
+
+    def t(x: NDArray) -> NDArray:
+        return ns_to_seconds(seconds_to_ns(x))
+
+    def angle(x: NDArray) -> NDArray:
+        return np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
+
+    def f8(x: NDArray) -> NDArray:
+        # no copy where none is needed: for 11 h at 100 Hz a copy of the streams is ~0.55 GB
+        return np.ascontiguousarray(x, dtype=np.float64)
+
+    imu, tru, gnss, baro = streams.imu, streams.truth, streams.gnss, streams.baro
+    return Streams(
+        imu=ImuStream(t=t(imu.t), dt=f8(imu.dt), dtheta=f8(imu.dtheta), dvel=f8(imu.dvel)),
+        truth=TruthStream(
+            t=t(tru.t),
+            lat=angle(tru.lat),
+            lon=angle(tru.lon),
+            h=f8(tru.h),
+            v_n=f8(tru.v_n),
+            euler=f8(tru.euler),
+        ),
+        gnss=GnssStream(
+            t=t(gnss.t),
+            lat=angle(gnss.lat),
+            lon=angle(gnss.lon),
+            h=f8(gnss.h),
+            v_n=f8(gnss.v_n),
+            sigma_pos=np.sqrt(f8(gnss.sigma_pos) ** 2),
+            sigma_vel=f8(gnss.sigma_vel),
+        ),
+        baro=BaroStream(t=t(baro.t), h=f8(baro.h), sigma=f8(baro.sigma)),
+        telemetry={name: f8(values) for name, values in streams.telemetry.items()},
+        metadata={
+            name: {str(key): json.loads(json.dumps(value)) for key, value in entry.items()}
+            for name, entry in streams.metadata.items()
+        },
+    )
