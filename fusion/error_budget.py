@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth, observability
+from fusion.error_model import system_matrices
 from fusion.observability import single_threaded_blas
 from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout
@@ -203,7 +204,7 @@ def free_inertial_response(
     nodes = t0 + 0.5 * step * np.arange(2 * k + 1)
     mo = traj.at(nodes)
     f_b, w_b = mo.sensed()
-    f = observability.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
+    f = system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
     phi = observability.rk4_transitions(f, step)
     sigma_all = observability.prior_sigma(profile, layout, float(mo.lat[0]), float(mo.h[0]))
     names, x0 = instrument_unit_states(layout, sigma_all)
@@ -333,7 +334,7 @@ def verify(
     mo = traj.at(nodes)
     f_b, w_b = mo.sensed()
     phi = observability.rk4_transitions(
-        observability.system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, lay), step
+        system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, lay), step
     )
     rng = np.random.default_rng(np.random.SeedSequence([seed, 5]))
     errs, lins = [], []

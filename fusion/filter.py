@@ -24,14 +24,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.errors import InputError
 from fusion import earth, filter_kernel, measurements
 from fusion.alignment import Alignment, align, stationary_end
 from fusion.filter_kernel import Records
-from fusion.measurements import MEASUREMENTS, gnss_position, gnss_velocity
-from fusion.measurements.point import point
+from fusion.measurements import MEASUREMENTS
 from fusion.profile import Profile
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
-from fusion.rotation import euler2mat, mat2euler, wrap_2pi, wrap_pi
+from fusion.rotation import euler2mat, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from fusion.streams import Streams
@@ -189,11 +189,16 @@ def gyrocompass_bound(profile: Profile, lat: float) -> float:
     return float(np.max(profile.sigmas()["gyro_bias"]) / (earth.RATE * np.cos(lat)))
 
 
-def _heading_from_record(al: Alignment, psi_recorded: float, profile: Profile, seed: int):
+def _heading_from_record(
+    al: Alignment, psi_recorded: float, profile: Profile, seed: int, draw: bool = True
+):
     """Levelling only: the recorded heading, off by a draw of the profile's initial heading
-    uncertainty (as an airborne start), with that variance and no correlation with the gyro."""
+    uncertainty (as an airborne start; ``draw=False`` for a real log, whose recorded heading
+    is the autopilot's own estimate, not a truth to perturb), with that variance and no
+    correlation with the gyro."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 2]))
-    euler = np.array([psi_recorded + rng.normal(0.0, profile.initial_heading), *al.euler[1:]])
+    off = rng.normal(0.0, profile.initial_heading) if draw else 0.0
+    euler = np.array([psi_recorded + off, *al.euler[1:]])
     euler[0] = wrap_2pi(euler[0])
     noise = al.noise_cov.copy()
     noise[0, :] = noise[:, 0] = 0.0
@@ -229,6 +234,11 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
     p0[layout.instrument, layout.instrument] = np.diag(sig_i**2)
     imu, tr, g = streams.imu, streams.truth, streams.gnss
     rate = 1.0 / float(np.median(imu.dt))
+    # a real IMU + GNSS log: its "truth" is the autopilot's estimate (the reference to start
+    # from, not a truth to draw an error off), and the reader may have found that its gyros
+    # cannot resolve the Earth's rotation (ingest.log_streams)
+    log_start = streams.metadata.get("log", {}).get("start")
+    real_log = log_start is not None
     t_stat = stationary_end(g) if config.alignment else 0.0
     if t_stat > 0:
         k0 = int(round(t_stat * rate))
@@ -244,8 +254,19 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
         # reference the profile's [initial] heading describes (a gyro drifting 1 deg/h cannot)
         compass_bound = gyrocompass_bound(profile, float(g.lat[in_win].mean()))
         compassing = compass_bound <= profile.initial_heading
+        if real_log and log_start.get("heading") == "autopilot attitude":
+            compassing = False  # the log's own gyros do not sense the Earth's rotation
         if not compassing:
-            al = _heading_from_record(al, float(tr.euler[k0, 0]), profile, config.seed)
+            psi = float(tr.euler[k0, 0])
+            if not math.isfinite(psi):
+                raise InputError(
+                    "the record starts at rest, its gyros cannot find north, and it has no "
+                    "recorded heading to start from.",
+                    "Give the heading (the autopilot's attitude, or heading_deg in telemetry), "
+                    "or a profile (--imu) whose gyros can gyrocompass.",
+                    path=streams.metadata.get("run", {}).get("input"),
+                )
+            al = _heading_from_record(al, psi, profile, config.seed, draw=not real_log)
         m, n = earth.principal_radii(g.lat[in_win].mean())
         # the mean of the antenna fixes, moved to the IMU with the aligned attitude
         d_n = al.c_nb @ profile.lever_arm_b
@@ -321,26 +342,12 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
         profile.initial_tilt,
     ]
     p0[:n_nav, :n_nav] = np.diag(sig_nav**2)
-    d = rng.normal(0.0, 1.0, n_nav) * sig_nav
+    # a real log starts from the autopilot's estimate itself
+    d = np.zeros(n_nav) if real_log else rng.normal(0.0, 1.0, n_nav) * sig_nav
     state = NavState.from_euler(
         tr.lat[0] + d[1], tr.lon[0] + d[0], tr.h[0] + d[2], tr.v_n[0] + d[3:6], tr.euler[0] + d[6:9]
     )
     return _Init(state, p0, 0, [], {"alignment_s": 0.0})
-
-
-def _measurement(ins: NavState, w_ib: NDArray, lever: NDArray, layout: Layout):
-    """Predicted antenna position (lat, lon, h), velocity, H (6, n) for z = INS - GNSS, and
-    the metres per radian of latitude and longitude, from the compiled models of
-    :mod:`fusion.measurements` (``tests/test_observability.py`` compares its batched H with
-    this; new code calls the models directly)."""
-    pt = point(ins.lat, ins.lon, ins.h, ins.v_n, mat2euler(ins.c_nb), w_ib, lever, layout)
-    pt = pt._replace(c_nb=np.array(ins.c_nb, dtype=float))
-    h = np.zeros((6, layout.size))
-    gnss_position.jacobian(pt, h[0:3])
-    gnss_velocity.jacobian(pt, h[3:6])
-    pos = gnss_position.predict(pt)
-    rm, rn_c = gnss_position.metres(pt)
-    return tuple(pos), gnss_velocity.predict(pt), h, rm, rn_c
 
 
 #: filter epochs per call of the compiled loop (the progress bar advances between calls)

@@ -19,11 +19,8 @@ from numpy.typing import NDArray
 
 from fusion import error_budget as eb
 from fusion import observability as ob
-from fusion.error_model import Linearisation, discretise, system_matrix
-from fusion.filter import _measurement
 from fusion.profile import load_profile
-from fusion.states import LAYOUT_15, LAYOUT_33, LAYOUT_ALL, Layout
-from fusion.strapdown import NavState
+from fusion.states import LAYOUT_15, LAYOUT_33
 from replay import observability_cmd as oc
 
 PROFILE = load_profile("navigation")
@@ -45,40 +42,8 @@ def _random_points(rng: np.random.Generator, n: int):
     return lat, h, v, euler, w, f
 
 
-# --- the model, batched -------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("layout", [LAYOUT_33, LAYOUT_15, LAYOUT_ALL], ids=["33", "15", "all"])
-def test_system_matrices_equal_system_matrix(layout: Layout):
-    rng = np.random.default_rng(1)
-    pts = _random_points(rng, 8)
-    batched = ob.system_matrices(*pts, layout)
-    for k in range(8):
-        lin = Linearisation(*(a[k] for a in pts))
-        ref = system_matrix(lin, layout)[0]
-        np.testing.assert_allclose(batched[k], ref, rtol=1e-12, atol=1e-18)
-
-
-def test_measurement_matrices_equal_the_filters_h():
-    rng = np.random.default_rng(2)
-    lat, h, v, euler, w, _ = _random_points(rng, 5)
-    lever = np.array([1.5, 2.0, -0.7])
-    batched = ob.measurement_matrices(lat, h, v, euler, w, lever, LAYOUT_33)
-    for k in range(5):
-        ins = NavState.from_euler(lat[k], 0.3, h[k], v[k], euler[k])
-        ref = _measurement(ins, w[k], lever, LAYOUT_33)[2]
-        np.testing.assert_allclose(batched[k], ref, rtol=1e-12, atol=1e-12)
-
-
-def test_transition_matrices_equal_discretise():
-    rng = np.random.default_rng(3)
-    pts = _random_points(rng, 4)
-    f = ob.system_matrices(*pts, LAYOUT_33)
-    dt = np.array([1.0, 0.5, 1.0, 2.0])
-    phi = ob.transition_matrices(f, dt, LAYOUT_33)
-    for k in range(4):
-        ref = discretise(f[k], np.zeros((33, 6)), np.zeros((6, 6)), dt[k])[0]
-        np.testing.assert_allclose(phi[k], ref, rtol=1e-12, atol=1e-15)
+# --- the model, batched: the filter's own compiled F, Phi and H (tests/test_error_model.py and
+# tests/test_measurements.py test them against the oracle and finite differences)
 
 
 def test_end_point_outputs_of_a_linear_rate():

@@ -1,6 +1,6 @@
 """Textbook observability cases, derived by hand, reproduced with the project's machinery.
 
-The model is the project's own (:func:`fusion.observability.system_matrices`, the exact Jacobian
+The model is the project's own (:func:`fusion.error_model.system_matrices`, the exact Jacobian
 of the navigation equations, restricted where a case needs fewer states), scaled by the
 ``navigation`` profile's prior sigmas (:func:`fusion.observability.prior_sigma`) and classified
 by :mod:`fusion.observability_classes`. The expected ranks, null spaces, shares and classes
@@ -26,6 +26,8 @@ from scipy.linalg import expm, null_space, subspace_angles
 from fusion import earth
 from fusion import observability as ob
 from fusion import observability_classes as cl
+from fusion.error_model import system_matrices
+from fusion.measurements import measurement_matrices
 from fusion.profile import load_profile
 from fusion.states import LAYOUT_33
 from replay import observability_cmd as oc
@@ -76,7 +78,7 @@ def _stacked(a: NDArray, h: NDArray) -> NDArray:
 @functools.cache
 def reduced_model() -> tuple[NDArray, NDArray, list[str]]:
     """The scaled M of the reduced model at rest, its state scales and names."""
-    f = ob.system_matrices(*_rest_point(), LAYOUT_33)[0]
+    f = system_matrices(*_rest_point(), LAYOUT_33)[0]
     idx = [LAYOUT_33.names.index(n) for n in REDUCED]
     d = ob.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)[idx]
     a = f[np.ix_(idx, idx)]
@@ -183,8 +185,8 @@ def full_rest_model() -> tuple[cl.ob.Spectrum, NDArray]:
     """The scaled M of the 33-state model at the same rest point, measured as the filter
     measures (position and velocity on N, H, E), and its state scales."""
     pts = _rest_point()
-    f = ob.system_matrices(*pts, LAYOUT_33)[0]
-    h = ob.measurement_matrices(*pts[:4], pts[4], np.zeros(3), LAYOUT_33)[0]
+    f = system_matrices(*pts, LAYOUT_33)[0]
+    h = measurement_matrices(*pts[:4], pts[4], np.zeros(3), LAYOUT_33)[0]
     d = ob.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)
     sig_z = ob.measurement_sigma(PROFILE)
     m = _stacked(f * d[None, :] / d[:, None], h * d[None, :] / sig_z[:, None])

@@ -217,10 +217,11 @@ def test_column_map_that_cannot_be_right_is_refused(flight, tmp_path, capsys, do
 
 
 def _work_of(command: str) -> list[tuple[object, str]]:
-    from replay import commands, observability_cmd
+    from ingest import pipeline
+    from replay import observability_cmd
 
     return {
-        "ingest": [(commands, "ingest_segments")],
+        "ingest": [(pipeline, "ingest_segments")],  # imported by the command when it runs
         "compare": [(experiments, "run_compare")],
         "sweep": [(experiments, "run_sweep")],
         "observability": [(observability_cmd, "study")],
