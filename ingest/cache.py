@@ -59,7 +59,7 @@ def cache_key(
 ) -> str:
     """The key of one ingest: SHA-256 of its inputs' contents and settings."""
     from fusion.profile import load_profile
-    from ingest.telemetry import load_column_map
+    from ingest.column_map import load_column_map
 
     profile = load_profile(imu)
     doc = {

@@ -306,7 +306,7 @@ def columns_digest(columns: str | Path | None) -> str | None:
     is not the same ingest, even of the same file."""
     if columns is None:
         return None
-    from ingest.telemetry import load_column_map
+    from ingest.column_map import load_column_map
 
     source = load_column_map(columns).source
     return hashlib.sha256(Path(source).read_bytes()).hexdigest() if source else None

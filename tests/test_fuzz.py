@@ -28,13 +28,12 @@ from hypothesis import strategies as st
 
 from foundation.errors import InputError
 from fusion.profile import load_profile
+from ingest.column_map import CANONICAL, load_column_map
 from ingest.segments import split_segments
 from ingest.telemetry import (
-    CANONICAL,
     GAP_MAX_S,
     LATE_MAX_S,
     Telemetry,
-    load_column_map,
     read_telemetry,
 )
 from ingest.ulog import log_to_streams, read_imu_csv, read_ulog

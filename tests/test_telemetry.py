@@ -15,13 +15,8 @@ from hypothesis import strategies as st
 from foundation.errors import InputError
 from foundation.units import FACTORS, FOOT, KNOT, STANDARD_GRAVITY
 from ingest import frames
-from ingest.telemetry import (
-    CANONICAL,
-    MAPS_DIR,
-    load_column_map,
-    read_telemetry,
-    shipped_maps,
-)
+from ingest.column_map import CANONICAL, MAPS_DIR, load_column_map, shipped_maps
+from ingest.telemetry import read_telemetry
 
 EARTH_RADIUS_M = 6371e3  # spherical approximation, ample for a synthetic track
 FT_PER_MIN = FACTORS["ft/min"]
