@@ -31,6 +31,7 @@ Every mask is reported by channel, kind and time range (:class:`Masked`).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +51,10 @@ STALE_ACCEL_MPS2 = 1.0
 WINDOW_S = 10.0
 #: a channel failing more than this share of its windows contradicts its witness
 CONTRADICTS = 0.3
+#: a channel supports the positions against another only when it agrees clearly (at most
+#: this share failing): a lat/lon swap leaves the recorded heading "agreeing" with the mirrored
+#: path in ~70 % of an airliner's windows, which must not outvote track and heading together
+SUPPORTS = 0.15
 #: windows needed before a channel is judged (fewer: it is kept as it is)
 MIN_WINDOWS = 10
 #: below this ground speed the track and the bearing are undefined (m/s)
@@ -355,7 +360,8 @@ def offset_jumps(
     if len(t) < OFFSET_WINDOW:
         return np.zeros(len(t), dtype=bool)
     padded = np.pad(off, half, mode="edge")
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # an all-masked window has no median: NaN, not a jump
+        warnings.simplefilter("ignore", RuntimeWarning)
         med = np.nanmedian(sliding_window_view(padded, OFFSET_WINDOW), axis=1)
     dev = off - med
     ok = keep & np.isfinite(dev)
@@ -491,7 +497,7 @@ def judge(ch: Channels, found: list[Agreement]) -> tuple[dict[str, str], str]:
         a for a in found
         if a.witness == "positions" and a.judged and a.channel in HORIZONTAL_WITNESSES
     ]  # fmt: skip
-    supported = any(a.agrees for a in on_positions)
+    supported = any(a.judged and a.share <= SUPPORTS for a in on_positions)
     others_agree = any(a.agrees and a.judged for a in found if a.witness == "track")
     if on_positions and not supported and others_agree:
         names = ", ".join(sorted({a.channel for a in on_positions}))

@@ -38,8 +38,9 @@ from scipy.interpolate import BSpline
 from scipy.ndimage import maximum_filter1d
 
 from foundation.errors import InputError
-from foundation.units import FACTORS
+from foundation.units import FACTORS, STANDARD_GRAVITY
 from fusion import earth
+from fusion.profile import TRANSPORT, Envelope
 from ingest.attitude import ATTITUDE, complete_attitude
 from ingest.consistency import (
     STALE_SIGMAS,
@@ -55,9 +56,10 @@ from ingest.consistency import (
     sensor_agreements,
 )
 from ingest.consistency import WINDOW_S as AGREEMENT_WINDOW_S
-from ingest.envelope import TRANSPORT, Envelope, Figures, measure, verdict
+from ingest.envelope import Figures, measure, verdict
 from ingest.noise import clipped_rms, difference_sigma
 from ingest.smoothing import MAX_CUTOFF_S, Smoothness, choose_cutoff
+from ingest.telemetry import MAX_SPECIFIC_FORCE
 from ingest.trajectory import (
     ChannelFit,
     FitSettings,
@@ -453,9 +455,26 @@ def reconstruct(
     rec.derived_attitude = tuple(derived)
     _check_sensors(tel, traj, rec)
     rec.figures = measure(traj, tel.t, tel.lat, tel.lon)
+    _check_flyable(tel, rec.figures)
     rec.verdict = verdict(rec.figures, envelope)
     rec.seconds = time.perf_counter() - start
     return traj, rec, euler
+
+
+def _check_flyable(tel: Telemetry, fig) -> None:
+    """Motion that no vehicle flies (1 s mean specific force beyond the reader's bound on any
+    recorded one, twice a fighter's structural limit) is a wrong unit or column, not a flight
+    outside its envelope: stop, as for a recorded force that large."""
+    limit = MAX_SPECIFIC_FORCE / STANDARD_GRAVITY
+    if math.isfinite(fig.load_factor_g) and fig.load_factor_g <= limit:
+        return
+    raise InputError(
+        f"the motion the positions describe needs {fig.load_factor_g:.3g} g of specific force "
+        f"(1 s mean), more than the {limit:g} g no aircraft exceeds: a unit is probably wrong.",
+        "Check the time unit ([units] time_s: s or ms) and the position columns and units of "
+        "the column map.",
+        path=tel.source,
+    )
 
 
 def _fit_attitude(tel: Telemetry, euler: NDArray, v_n, fits) -> dict[str, BSpline]:

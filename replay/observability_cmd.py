@@ -50,13 +50,16 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from foundation.atomic import atomic_output, refuse_existing
+from foundation.atomic import atomic_output, output_path, refuse_existing
 from foundation.errors import InputError
 from foundation.progress import Stages, console, table
 from fusion import error_budget as eb
 from fusion import filter as kf
 from fusion import observability as ob
 from fusion import observability_classes as classes
+from fusion import observability_measures as om
+from fusion import observability_study as ost
+from fusion.blas_threads import single_threaded_blas
 from fusion.filter import FilterConfig, run_filter
 from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
@@ -139,14 +142,14 @@ class MotionStudy:
     name: str
     names: list[str]
     cells: list[Cell]
-    spectrum: ob.Spectrum
+    spectrum: om.Spectrum
     common_rotation: dict[str, NDArray]
     navigation_frame: list[Cell] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
 
 
-@ob.single_threaded_blas()
+@single_threaded_blas()
 def study_motion(
     name: str, duration_s: float, profile: Profile, seed: int = 0, states: int = 33
 ) -> MotionStudy:
@@ -162,20 +165,20 @@ def study_motion(
     t2 = time.perf_counter()
     layout = result.filt.layout
     used = ob.gnss_used_per_step(result)
-    lin = ob.nominal_linearisation(traj, result.t, used, profile, layout)
+    lin = ost.nominal_linearisation(traj, result.t, used, profile, layout)
     m = ob.window_matrix(lin)
     f_b, w_b = traj.at(result.t).sensed()
-    names, rows = ob.quantity_rows(w_b.mean(0), f_b.mean(0), layout)
+    names, rows = ost.quantity_rows(w_b.mean(0), f_b.mean(0), layout)
     prior = np.sqrt(np.diag(p0))
     p_end = result.filt.covariance[-1]
     spec, cells = classes.verdicts(m, lin.sigma_x, p_end, prior, rows, layout)
     euler_end = traj.at(result.t[-1:]).euler[0]
-    nav_rows = ob.navigation_frame_rows(euler_end, w_b.mean(0), f_b.mean(0), layout)
+    nav_rows = ost.navigation_frame_rows(euler_end, w_b.mean(0), f_b.mean(0), layout)
     nav_cells = classes.verdicts(m, lin.sigma_x, p_end, prior, nav_rows, layout)[1]
     common = {
-        "nominal": ob.common_rotation_residual(lin, euler_end, m),
-        "filter": ob.common_rotation_residual(
-            ob.filter_model_linearisation(result, profile), result.lin_nav.euler[-1]
+        "nominal": ost.common_rotation_residual(lin, euler_end, m),
+        "filter": ost.common_rotation_residual(
+            ost.filter_model_linearisation(result, profile), result.lin_nav.euler[-1]
         ),
     }
     tim["analysis_s"] = time.perf_counter() - t2
@@ -294,12 +297,12 @@ def write_details_csv(path: Path, studies: list[MotionStudy]) -> None:
         for s in studies:
             for name, c in zip(s.names, s.cells, strict=True):
                 w.writerow(detail_row(name, s.name, c))
-            for name, c in zip(ob.NAVIGATION_FRAME_ERRORS, s.navigation_frame, strict=True):
+            for name, c in zip(ost.NAVIGATION_FRAME_ERRORS, s.navigation_frame, strict=True):
                 w.writerow(detail_row(name, s.name, c))
 
 
 def legend() -> str:
-    return "   ".join(f"{k} {v}" for k, v in ob.CLASS_SYMBOLS.items())
+    return "   ".join(f"{k} {v}" for k, v in om.CLASS_SYMBOLS.items())
 
 
 def _short(name: str) -> str:
@@ -326,7 +329,7 @@ def print_study(studies: list[MotionStudy], total_s: float) -> None:
     )
     console.print(f"legend: {legend()}")
     nav_rows = []
-    for i, q in enumerate(ob.NAVIGATION_FRAME_ERRORS):
+    for i, q in enumerate(ost.NAVIGATION_FRAME_ERRORS):
         cells = []
         for s in studies:
             c = s.navigation_frame[i]
@@ -404,7 +407,7 @@ def _print_common_rotation(studies: list[MotionStudy]) -> None:
         "is observable by itself, only their differences between the triads."
     )
     worst = int(np.argmax(filt.max(axis=1)))
-    if filt.max() > ob.RANK_RTOL * 1e4:
+    if filt.max() > om.RANK_RTOL * 1e4:
         console.print(
             f"[yellow]note:[/] the filter's own model (F with the step-mean sensor outputs at the "
             f"step-end attitude, second-order Phi) lifts that rotation to {filt.max():.1e} of "
@@ -445,8 +448,8 @@ def write_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
 
 def cmd_observability(args) -> int:
 
-    out = Path(args.output)
-    rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
+    out = output_path(args.output, Path(args.output))
+    rrd = output_path(args.rrd, out.with_suffix(".rrd"))
     details = out.with_name(f"{out.stem}-details.csv")
     for p in (out, rrd, details):
         refuse_existing(p, args.force)
@@ -551,8 +554,8 @@ def _sensitivity_rows(responses: list[eb.Response], short: bool = False) -> list
 
 def cmd_sensitivity(args) -> int:
 
-    out = Path(args.output)
-    rrd = Path(args.rrd) if args.rrd else out.with_suffix(".rrd")
+    out = output_path(args.output, Path(args.output))
+    rrd = output_path(args.rrd, out.with_suffix(".rrd"))
     for p in (out, rrd):
         refuse_existing(p, args.force)
     duration = args.duration
@@ -633,7 +636,7 @@ def cmd_requirements(args) -> int:
     duration = args.duration
     names = motion_names(args.motions)
     profile = load_profile(args.imu)
-    out = Path(args.output)
+    out = output_path(args.output, Path(args.output))
     refuse_existing(out, args.force)
     t0 = time.perf_counter()
     peaks: dict[str, float] = {k: 0.0 for k in eb.ERROR_KINDS}

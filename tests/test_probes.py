@@ -183,21 +183,10 @@ def test_time_in_milliseconds_read_as_seconds_is_refused(flight, tmp_path, capsy
         pytest.param(  # a record in seconds declared as ms: the flight would last 1.8 s
             '[units]\ntime_s = "ms"\n',
             "time_s",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="accepted with the warning 'the reconstructed motion is outside: forward "
-                "93111 g' (ingest/pipeline.py, ingest/reconstruction.py: the verdict should "
-                "stop the work)",
-            ),
         ),
         pytest.param(  # the flight elsewhere, north turned into east: against the velocity
             '[columns]\nlat_deg = "lon_deg"\nlon_deg = "lat_deg"\n',
             "velocity",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="accepted: the recorded velocity that contradicts the positions in 72 % "
-                "of the windows is dropped with a warning (ingest/reconstruction.py)",
-            ),
         ),
     ],
     ids=["ms on seconds", "lat lon swapped"],
@@ -240,14 +229,6 @@ def test_outputs_checked_before_the_work(
     """``-o missing/dir/x``, ``-o`` an existing folder, ``-o ""`` (an unset shell variable):
     once a traceback after minutes of computing, for sweep after every run, or for ingest
     and run the default output written instead."""
-    if where == "empty name" and command in ("observability", "sensitivity"):
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                reason="ValueError: PosixPath('.') has an empty name (replay/observability_cmd"
-                ".py: out.with_suffix('.rrd') of -o '')",
-            )
-        )
     _no_work(monkeypatch, *_work_of(command))
     monkeypatch.chdir(tmp_path)
     (tmp_path / "adir").mkdir()

@@ -21,9 +21,9 @@ import pytest
 from foundation.errors import InputError
 from foundation.units import STANDARD_GRAVITY
 from fusion import earth
-from fusion.profile import load_profile
+from fusion.profile import TRANSPORT, Envelope, load_profile
 from ingest.consistency import local_channels
-from ingest.envelope import TRANSPORT, Envelope, Figures, verdict
+from ingest.envelope import Figures, verdict
 from ingest.pipeline import IngestReport, build_streams, fit_motion
 from ingest.reconstruction import estimate_noise, reconstruct
 from ingest.telemetry import read_telemetry
