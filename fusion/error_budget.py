@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth, observability
+from fusion import observability_measures as om
+from fusion.blas_threads import single_threaded_blas
 from fusion.error_model import system_matrices
-from fusion.observability import single_threaded_blas
 from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, Layout
 
@@ -206,7 +207,7 @@ def free_inertial_response(
     f_b, w_b = mo.sensed()
     f = system_matrices(mo.lat, mo.h, mo.v_n, mo.euler, w_b, f_b, layout)
     phi = observability.rk4_transitions(f, step)
-    sigma_all = observability.prior_sigma(profile, layout, float(mo.lat[0]), float(mo.h[0]))
+    sigma_all = om.prior_sigma(profile, layout, float(mo.lat[0]), float(mo.h[0]))
     names, x0 = instrument_unit_states(layout, sigma_all)
     if align_s > 0:
         x0 = x0 + alignment_response(traj, t0, align_s, layout, names, x0, rate_hz)

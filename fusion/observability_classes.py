@@ -11,7 +11,7 @@ linear combination such as a total sensor error of eqs. (10)-(15):
 ====  =====================================================================================
 
 Everything is in **prior-scaled** coordinates ``x~ = D^-1 x`` (D: the a-priori 1-sigma of each
-state, :func:`fusion.observability.prior_sigma`) with measurements divided by their noise
+state, :func:`fusion.observability_measures.prior_sigma`) with measurements divided by their noise
 sigma, so that units do not decide: a singular value s of the scaled matrix M means that the
 motion's measurements carry ``s^2`` times the prior's information along that direction.
 
@@ -52,9 +52,9 @@ Estimability classes (:func:`estimability_class`)
 What a Kalman filter with the given priors, noise and duration actually achieves: the posterior
 P normalised by the prior, ``P~ = D^-1 P D^-1`` (Ham and Brown), the sigma ratio ``r =
 sqrt(c^T P~ c)`` and the loading on the observed eigen-directions, classed by
-:func:`fusion.observability.symbol_of` (``+`` r < 0.5, ``*`` r < 0.9, ``v`` when unreduced but
-loading >= 0.03 on the directions reduced to half, ``-``). Then the combination test: a
-quantity reduced (``+`` or ``*``) but not determined by itself (sigma ratio at least
+:func:`fusion.observability_measures.symbol_of` (``+`` r < 0.5, ``*`` r < 0.9, ``v`` when
+unreduced but loading >= 0.03 on the directions reduced to half, ``-``). Then the combination
+test: a quantity reduced (``+`` or ``*``) but not determined by itself (sigma ratio at least
 ``DETERMINED_RATIO`` = 0.2, the algebraic tolerance: below it the residual is under 4 % of the
 prior variance, whatever it correlates with) is ``v``, never ``+``, when
 
@@ -79,7 +79,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import observability as ob
+from fusion import observability_measures as om
+from fusion.blas_threads import single_threaded_blas
 
 # --- settings -----------------------------------------------------------------------------------
 
@@ -87,7 +88,7 @@ from fusion import observability as ob
 #: most 1e-6 of the prior's information (see the module docstring)
 NULL_FLOOR = 1e-3
 #: and at or below this fraction of the largest (numerics only; far below the floor here)
-RANK_RTOL = ob.RANK_RTOL
+RANK_RTOL = om.RANK_RTOL
 #: a unit quantity is orthogonal to the null space when at most this much of it (prior-scaled
 #: length; 4 % of its variance) lies in it, and in the null space when at most this much lies
 #: outside
@@ -109,7 +110,7 @@ PARTNER_SHARE = 0.9
 MAX_PARTNERS = 4
 PARTNER_MIN_LOADING = 0.05
 
-SYMBOLS = ob.CLASS_SYMBOLS
+SYMBOLS = om.CLASS_SYMBOLS
 
 
 # --- common -------------------------------------------------------------------------------------
@@ -188,9 +189,9 @@ class AlgebraicClass:
         return float(np.hypot(self.weak_share, self.strong_share))
 
 
-def algebraic_spectrum(m_scaled: NDArray, floor: float = NULL_FLOOR) -> ob.Spectrum:
+def algebraic_spectrum(m_scaled: NDArray, floor: float = NULL_FLOOR) -> om.Spectrum:
     """The SVD of a prior-scaled observability matrix (rows, n) with the algebraic null floor."""
-    return ob.spectrum(m_scaled, RANK_RTOL, floor)
+    return om.spectrum(m_scaled, RANK_RTOL, floor)
 
 
 def symbol_of_shares(null: float, weak: float, strong: float) -> str:
@@ -202,7 +203,7 @@ def symbol_of_shares(null: float, weak: float, strong: float) -> str:
     return "+" if np.hypot(null, weak) <= ORTHOGONAL_TOL else "*"
 
 
-def algebraic_class(spec: ob.Spectrum, c: NDArray, names: list[str]) -> AlgebraicClass:
+def algebraic_class(spec: om.Spectrum, c: NDArray, names: list[str]) -> AlgebraicClass:
     """Class of ``c^T x~`` (c: (n,) prior-scaled, any norm) from the spectrum of M.
 
     Parameters
@@ -226,7 +227,7 @@ def algebraic_class(spec: ob.Spectrum, c: NDArray, names: list[str]) -> Algebrai
 
 def algebraic_classes(
     m_scaled: NDArray, rows: NDArray, names: list[str], floor: float = NULL_FLOOR
-) -> tuple[ob.Spectrum, list[AlgebraicClass]]:
+) -> tuple[om.Spectrum, list[AlgebraicClass]]:
     """The classes of every quantity (rows: (q, n) prior-scaled), and whether each survives the
     floor halved and doubled (``FLOOR_CHECK``): one SVD, three cut-offs."""
     spec = algebraic_spectrum(m_scaled, floor)
@@ -239,11 +240,11 @@ def algebraic_classes(
     return spec, out
 
 
-def _with_floor(spec: ob.Spectrum, floor: float) -> ob.Spectrum:
+def _with_floor(spec: om.Spectrum, floor: float) -> om.Spectrum:
     """The same SVD with another null floor (only rank and the null space change)."""
     s = spec.singular
     rank = int(np.sum(s > max(RANK_RTOL * s[0], floor)))
-    return ob.Spectrum(
+    return om.Spectrum(
         s, spec.v, rank, spec.log10_mu, spec.log10_pdet, spec.mu_i, spec.null_projection, spec.pinv
     )
 
@@ -297,8 +298,8 @@ def estimability_class(
     support = support_of(c) | ~cand
     proj = vec.T @ c
     ratio = float(np.sqrt(np.sum(proj**2 * np.clip(lam, 0.0, None))))
-    loading = float(np.linalg.norm(proj[lam <= ob.RATIO_COMBINATION**2]))
-    base = ob.symbol_of(ratio, loading)
+    loading = float(np.linalg.norm(proj[lam <= om.RATIO_COMBINATION**2]))
+    base = om.symbol_of(ratio, loading)
     # correlation of c^T x~ with every state
     var_c = float(c @ pn @ c)
     sd = np.sqrt(np.clip(np.diag(pn), 0.0, None))
@@ -323,7 +324,7 @@ def estimability_class(
             partners += [p for p in partners_of(u, names, support) if p.name not in seen]
             partners = partners[:MAX_PARTNERS]
     elif base == "v":
-        observed = np.nonzero(lam <= ob.RATIO_COMBINATION**2)[0]
+        observed = np.nonzero(lam <= om.RATIO_COMBINATION**2)[0]
         j = observed[int(np.argmax(np.abs(proj[observed])))]
         partners = partners_of(vec[:, j], names, support)
     return EstimabilityClass(symbol, ratio, loading, rho_max, shared, partners)
@@ -358,7 +359,7 @@ class Verdict:
     algebraic, estimability : the two classes; noise_free_ratio : the sigma ratio a filter
     without process noise would reach from the same prior, ``sqrt(c^T (I + M^T M)^+ c)`` within
     the rank; mu : the method's mu_i of the quantity, ``max_j |(c^T M^+)_j|`` (inf when its null
-    share exceeds :data:`fusion.observability.NULL_TOL`)
+    share exceeds :data:`fusion.observability_measures.NULL_TOL`)
     """
 
     algebraic: AlgebraicClass
@@ -409,7 +410,7 @@ class Verdict:
 FLOOR_MARGIN = 0.05
 
 
-@ob.single_threaded_blas()
+@single_threaded_blas()
 def verdicts(
     m_scaled: NDArray,
     sigma_x: NDArray,
@@ -417,7 +418,7 @@ def verdicts(
     prior: NDArray,
     rows: NDArray,
     layout,
-) -> tuple[ob.Spectrum, list[Verdict]]:
+) -> tuple[om.Spectrum, list[Verdict]]:
     """Both classes of every quantity on one motion.
 
     Parameters
@@ -434,6 +435,6 @@ def verdicts(
     est = estimability_classes(p, prior, rows, layout)
     out = []
     for row, a, e in zip(rows, alg, est, strict=True):
-        d = ob.classify(spec, row * sigma_x)
+        d = om.classify(spec, row * sigma_x)
         out.append(Verdict(a, e, d.ratio, d.mu))
     return spec, out

@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 
 from fusion import error_budget as eb
 from fusion import observability as ob
+from fusion import observability_measures as om
+from fusion import observability_study as ost
 from fusion.profile import load_profile
 from fusion.states import LAYOUT_15, LAYOUT_33
 from replay import observability_cmd as oc
@@ -70,21 +72,21 @@ def test_closed_form_fully_observable():
     # M = [[1, 0, 0], [1, 1, 1/2], [1, 2, 2]]: det M = 1, M^-1 = [[1, 0, 0], [-3/2, 2, -1/2],
     # [1, -2, 1]] (p = z0, v and b from the first and second differences)
     m = _kinematic_rows(np.array([0.0, 1.0, 2.0]))
-    spec = ob.spectrum(m, floor=0.0)
+    spec = om.spectrum(m, floor=0.0)
     assert spec.rank == 3
     assert spec.log10_mu == pytest.approx(0.0, abs=1e-12)
     np.testing.assert_allclose(spec.mu_i, [1.0, 2.0, 2.0], rtol=1e-12)
     np.testing.assert_allclose(spec.null_projection, 0.0, atol=1e-12)
     # with many fixes every component is well observable
-    spec = ob.spectrum(_kinematic_rows(np.arange(50.0)))
+    spec = om.spectrum(_kinematic_rows(np.arange(50.0)))
     for i in range(3):
-        d = ob.classify(spec, np.eye(3)[i])
+        d = om.classify(spec, np.eye(3)[i])
         assert d.symbol == "+" and d.null_projection < 1e-12 and np.isfinite(d.mu)
 
 
 def test_closed_form_unobservable_constant():
     m = _kinematic_rows(np.array([0.0, 1.0, 2.0]), extra=0.0)
-    spec = ob.spectrum(m, floor=0.0)
+    spec = om.spectrum(m, floor=0.0)
     assert spec.rank == 3
     assert spec.log10_mu == -np.inf  # det(M^T M) = 0
     assert spec.log10_pdet == pytest.approx(0.0, abs=1e-12)  # the observable part unchanged
@@ -92,7 +94,7 @@ def test_closed_form_unobservable_constant():
     assert spec.mu_i[3] == np.inf  # the guard: the pseudo-inverse alone would give 0
     assert np.abs(np.linalg.pinv(m)[3]).max() < 1e-12
     assert spec.null_projection[3] == pytest.approx(1.0)
-    d = ob.classify(ob.spectrum(_kinematic_rows(np.arange(50.0), extra=0.0)), np.eye(4)[3])
+    d = om.classify(om.spectrum(_kinematic_rows(np.arange(50.0), extra=0.0)), np.eye(4)[3])
     assert d.symbol == "-" and d.ratio == pytest.approx(1.0)
 
 
@@ -100,9 +102,9 @@ def test_closed_form_linear_combination():
     # z = p + v t + 10 c (c's prior ten times p's): only p + 10 c is seen; in prior units the
     # observed direction is mostly c, so c is well determined and p only in the combination
     rows = np.stack([np.ones(50), np.arange(50.0), np.full(50, 10.0)], axis=1)
-    spec = ob.spectrum(rows)
+    spec = om.spectrum(rows)
     assert spec.rank == 2
-    p, v, c = (ob.classify(spec, np.eye(3)[i]) for i in range(3))
+    p, v, c = (om.classify(spec, np.eye(3)[i]) for i in range(3))
     assert p.symbol == "v" and p.null_projection == pytest.approx(10 / np.sqrt(101))
     assert p.loading == pytest.approx(1 / np.sqrt(101), rel=1e-9)
     assert c.symbol == "+" and c.ratio < 0.11
@@ -207,7 +209,7 @@ def test_stationary_horizontal_offsets_are_bound_up_with_tilt():
         c = _cell(study, name)
         assert c.algebraic.symbol == "-" and c.estimability.symbol == "v", name
         assert c.estimability.partners[0].name in ("attitude/pitch", "attitude/roll"), name
-    nav = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
+    nav = dict(zip(ost.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
     for q in ("da_N", "da_E"):
         assert nav[q].algebraic.symbol in "v-" and nav[q].estimability.symbol == "v", q
         tilts = {p.name for p in nav[q].estimability.partners}
@@ -216,7 +218,7 @@ def test_stationary_horizontal_offsets_are_bound_up_with_tilt():
 
 def test_stationary_east_gyro_drift_is_bound_up_with_heading():
     study = stationary_study()
-    cells = dict(zip(ob.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
+    cells = dict(zip(ost.NAVIGATION_FRAME_ERRORS, study.navigation_frame, strict=True))
     east = cells["eps_E"]
     assert east.algebraic.symbol == "v" and east.estimability.symbol == "v"
     assert east.algebraic.partners[0].name == "attitude/heading"
@@ -231,13 +233,13 @@ def test_stationary_east_gyro_drift_is_bound_up_with_heading():
 def test_common_rotation_is_unobservable_and_reported():
     study = stationary_study()
     assert np.all(study.common_rotation["nominal"] < oc.COMMON_ROTATION_RTOL)
-    basis = ob.common_rotation_basis(np.radians([30.0, 1.2, -0.8]), LAYOUT_33)
+    basis = ost.common_rotation_basis(np.radians([30.0, 1.2, -0.8]), LAYOUT_33)
     assert np.linalg.matrix_rank(basis) == 3
     # no misalignment is observable by itself
     for name in study.names:
         if "misalignment" in name:
-            assert _cell(study, name).algebraic.null_share > ob.NULL_TOL, name
-    assert not np.any(ob.common_rotation_basis(np.zeros(3), LAYOUT_15))
+            assert _cell(study, name).algebraic.null_share > om.NULL_TOL, name
+    assert not np.any(ost.common_rotation_basis(np.zeros(3), LAYOUT_15))
 
 
 def test_study_command_writes_the_table(tmp_path, monkeypatch):

@@ -2,9 +2,9 @@
 
 The model is the project's own (:func:`fusion.error_model.system_matrices`, the exact Jacobian
 of the navigation equations, restricted where a case needs fewer states), scaled by the
-``navigation`` profile's prior sigmas (:func:`fusion.observability.prior_sigma`) and classified
-by :mod:`fusion.observability_classes`. The expected ranks, null spaces, shares and classes
-come from the derivations in the docstrings, never from the code's output.
+``navigation`` profile's prior sigmas (:func:`fusion.observability_measures.prior_sigma`) and
+classified by :mod:`fusion.observability_classes`. The expected ranks, null spaces, shares and
+classes come from the derivations in the docstrings, never from the code's output.
 
 Frames are the method's: geographic N, H (up), E; body X forward, Y up, Z right wing. The unit
 stands level at heading 0, so body X, Y, Z are N, H, E, and the Euler-angle errors are the
@@ -26,6 +26,8 @@ from scipy.linalg import expm, null_space, subspace_angles
 from fusion import earth
 from fusion import observability as ob
 from fusion import observability_classes as cl
+from fusion import observability_measures as om
+from fusion import observability_study as ost
 from fusion.error_model import system_matrices
 from fusion.measurements import measurement_matrices
 from fusion.profile import load_profile
@@ -80,11 +82,11 @@ def reduced_model() -> tuple[NDArray, NDArray, list[str]]:
     """The scaled M of the reduced model at rest, its state scales and names."""
     f = system_matrices(*_rest_point(), LAYOUT_33)[0]
     idx = [LAYOUT_33.names.index(n) for n in REDUCED]
-    d = ob.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)[idx]
+    d = om.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)[idx]
     a = f[np.ix_(idx, idx)]
     h = np.zeros((2, len(idx)))
     h[0, 0] = h[1, 1] = 1.0  # the horizontal velocity errors, as the papers measure
-    sigma_v = ob.measurement_sigma(PROFILE)[3]
+    sigma_v = om.measurement_sigma(PROFILE)[3]
     a_s = a * d[None, :] / d[:, None]
     return _stacked(a_s, h * d[None, :] / sigma_v), d, list(REDUCED)
 
@@ -181,14 +183,14 @@ def test_stationary_alignment_reduced_model():
 
 
 @functools.cache
-def full_rest_model() -> tuple[cl.ob.Spectrum, NDArray]:
+def full_rest_model() -> tuple[om.Spectrum, NDArray]:
     """The scaled M of the 33-state model at the same rest point, measured as the filter
     measures (position and velocity on N, H, E), and its state scales."""
     pts = _rest_point()
     f = system_matrices(*pts, LAYOUT_33)[0]
     h = measurement_matrices(*pts[:4], pts[4], np.zeros(3), LAYOUT_33)[0]
-    d = ob.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)
-    sig_z = ob.measurement_sigma(PROFILE)
+    d = om.prior_sigma(PROFILE, LAYOUT_33, LAT, HEIGHT_M)
+    sig_z = om.measurement_sigma(PROFILE)
     m = _stacked(f * d[None, :] / d[:, None], h * d[None, :] / sig_z[:, None])
     return cl.algebraic_spectrum(m), d
 
@@ -199,7 +201,7 @@ def test_stationary_full_model_adds_a_null_space_of_constant_inputs():
     Derivation. At rest every sensor input is constant (w = Earth rate, f = g up), so by
     eqs. (10)-(15) the 24 instrument errors reach the navigation errors only through the six
     total sensor errors ``S z`` (S: 6 x 24, the rows of
-    :func:`fusion.observability.sensor_error_rows` at the rest inputs). The model is then the
+    :func:`fusion.observability_study.sensor_error_rows` at the rest inputs). The model is then the
     15-state one (9 navigation errors, 6 total errors) plus ker S, 24 - 6 = 18 directions that
     never move anything. The 15-state model adds to the reduced one the position errors and the
     vertical channel, all measured directly (dh, dv_H; the vertical total accelerometer error
@@ -212,7 +214,7 @@ def test_stationary_full_model_adds_a_null_space_of_constant_inputs():
     assert spec.rank == 12
     names = LAYOUT_33.names
     w, f = _rest_point()[4][0], _rest_point()[5][0]
-    s_rows = ob.sensor_error_rows(w, f, LAYOUT_33)[:, LAYOUT_33.instrument]  # (6, 24)
+    s_rows = ost.sensor_error_rows(w, f, LAYOUT_33)[:, LAYOUT_33.instrument]  # (6, 24)
     kernel = np.zeros((33, 18))
     kernel[LAYOUT_33.instrument] = null_space(s_rows)
     lifts = np.zeros((33, 3))
@@ -257,7 +259,7 @@ def test_constant_up_specific_force_ties_offset_and_scale_factor():
     assert bias.partners[0].loading == pytest.approx(share_k, abs=1e-6)
     assert scale.partners[0].loading == pytest.approx(share_b, abs=1e-6)
     # the total up error itself is observable, and well
-    total = ob.sensor_error_rows(_rest_point()[4][0], _rest_point()[5][0], LAYOUT_33)[4]
+    total = ost.sensor_error_rows(_rest_point()[4][0], _rest_point()[5][0], LAYOUT_33)[4]
     assert cl.algebraic_class(spec, total * d, names).symbol == "+"
 
 
@@ -266,7 +268,7 @@ def _motion_classes(name: str) -> dict[str, cl.AlgebraicClass]:
     (the study's model: fitted trajectory, exact sensor outputs, RK4; no filter needed)."""
     traj = oc.motion_trajectory(name, float(DURATION_S))
     t = np.arange(1.0, DURATION_S + 1.0)
-    lin = ob.nominal_linearisation(traj, t, np.ones(len(t), bool), PROFILE, LAYOUT_33)
+    lin = ost.nominal_linearisation(traj, t, np.ones(len(t), bool), PROFILE, LAYOUT_33)
     spec = cl.algebraic_spectrum(ob.window_matrix(lin))
     out = {}
     for q in ("accel_bias/y", "accel_scale/y"):
