@@ -3,6 +3,8 @@
 This is *not* a recording. It is a deterministic, documented flight plan (:data:`PLAN`) turned into
 smooth motion and sampled like a 1 Hz flight-data recorder. ``python -m ingest.flightplan
 [-o PATH]`` regenerates ``il96.csv`` byte for byte (no randomness; fixed decimal formatting).
+One module over 600 lines because it is one generator: the plan table, its parser, the motion
+and the sampling serve only that regeneration, and no other module imports its parts.
 
 Airfield
 --------

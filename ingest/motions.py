@@ -5,6 +5,10 @@ straight into :func:`ingest.trajectory.fit_trajectory`::
 
     traj = fit_trajectory(*motion("turn"))
 
+One module over 600 lines because it is one thing, the method's set of nine motions: they share
+the smoothstep, the stand and flight defaults and the position integration below, and callers
+take them through :func:`motion`, :func:`motion_spec` and :data:`MOTIONS`.
+
 The motions, in the method's order (:data:`MOTIONS`):
 
 1. ``stationary``       unit at rest, small pitch and roll;
