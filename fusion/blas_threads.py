@@ -37,8 +37,9 @@ def single_threaded_blas() -> Iterator[None]:
     """Run stacked small-matrix linear algebra on one BLAS thread.
 
     numpy loops over the stack calling LAPACK once per 33-column matrix; with OpenBLAS's
-    threads on a shared, loaded machine every call pays a thread hand-off, and the stacked SVD of
-    a run was measured 50 times slower (18 s against 0.3 s). Restores the previous count.
+    threads on a shared, loaded machine every call pays a thread hand-off, which made the stacked
+    SVD of a run many times slower (``benchmarks/bench_choices.py`` measures both ways). Restores
+    the previous count.
     """
     handle = _openblas()
     if handle is None:

@@ -319,10 +319,6 @@ def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArr
     return f[np.ix_(keep, keep)], g[keep]
 
 
-#: the former name of :func:`system_matrix` (the numpy copy it was faster than is gone)
-system_matrix_fast = system_matrix
-
-
 @compiled
 def _system_matrices_kernel(lat, h, v, euler, w_ib, f_b, keep, out):
     f_full, g_full = np.empty((_N_ALL, _N_ALL)), np.empty((_N_ALL, 6))

@@ -28,7 +28,7 @@ navigation block is inverted.
 
 * Whole motion (:func:`analyse_window`, the nine-motion study): one node per filter step, every
   GNSS fix of the motion. There the study uses the nominal motion and RK4 transitions
-  (:func:`rk4_transitions`, :mod:`replay.observability_cmd`).
+  (:func:`rk4_transitions`, :mod:`ingest.motion_study`).
 * Every step of a run (:func:`observability_series`, :func:`fill`): a sliding window of
   ``WINDOW_S`` with nodes every ``NODE_SPACING_S``; each node stands for the fixes used since
   the previous one, its rows weighted by the square root of their count, so M^T M keeps the
@@ -72,12 +72,12 @@ from fusion.states import LAYOUT_ALL, Layout
 #: (~330 s at 25 deg bank) and a few Schuler-loop couplings of tilt into velocity
 WINDOW_S = 600.0
 #: node spacing of that window, s: the window's 31 nodes (186 rows) and one evaluation per node
-#: keep the stacked SVD of a 3 h flight at ~0.3 s (an SVD at every 1 s step would take ~6 s)
+#: make the stacked SVD twenty times smaller than one at every 1 s step would be
 NODE_SPACING_S = 20.0
 #: filter steps :func:`fill` linearises at once (rounded down to whole node segments): each
 #: (steps, n, n) array of a chunk (F, Phi and their temporaries) is then ~18 MB for n = 33,
-#: where the whole of an 11 h flight at 1 Hz would take ~0.35 GB per array. Measured on that
-#: flight: fill's extra peak 85 MB (0.86 GB unchunked), no slower than larger chunks
+#: where the whole of an 11 h flight at 1 Hz would take ~0.35 GB per array (the long-haul run
+#: of ``benchmarks/bench_run.py`` measures the peak)
 CHUNK_STEPS = 2048
 #: windows per stacked SVD: its (windows, 6 * nodes, n) matrices, their U, M^+ and |M^+| are
 #: then ~12 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)

@@ -21,7 +21,6 @@ by :mod:`ingest.envelope`).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
+from foundation.toml_input import read_toml, refuse_unknown
 from foundation.units import FACTORS, STANDARD_GRAVITY, QuantityError, parse_quantity
 from fusion.states import BLOCKS, INSTRUMENT_33
 
@@ -174,16 +174,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
             + (" (that is a folder)." if path.is_dir() else "."),
             f"Give one of {', '.join(PROFILES)} or the path of a TOML profile.",
         )
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(
-            f"the profile cannot be read ({exc}).", "Save it as UTF-8 TOML text.", path=path
-        ) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(
-            f"the file is not valid TOML ({exc}).", "Fix the syntax.", path=path
-        ) from None
+    doc = read_toml(path, "the profile")
     for section, keys in doc.items():
         if section in ("name", "description", "envelope"):
             continue
@@ -191,14 +182,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
             raise InputError(
                 f"unknown section [{section}].", f"Sections are {', '.join(SECTIONS)}.", path=path
             )
-        for key in keys:
-            if key not in SECTIONS[section]:
-                raise InputError(
-                    f"unknown key '{key}' in [{section}].",
-                    f"Known keys: {', '.join(SECTIONS[section])}.",
-                    path=path,
-                    where=f"[{section}] {key}",
-                )
+        refuse_unknown(keys, SECTIONS[section], path=path, where=f"[{section}]")
 
     def get(section: str, key: str) -> float:
         try:
@@ -308,14 +292,8 @@ def from_table(table: dict, path) -> Envelope:
     """
     scale = {"acceleration": STANDARD_GRAVITY, "angular rate": FACTORS["deg/s"], "length": 1.0}
     values: dict[str, object] = {}
+    refuse_unknown(table, PROFILE_KEYS, path=path, where="[envelope]", example=_EXAMPLE)
     for key, raw in table.items():
-        if key not in PROFILE_KEYS:
-            raise InputError(
-                f"unknown key '{key}' in [envelope].",
-                f"Known keys: {', '.join(PROFILE_KEYS)}; for example\n{_EXAMPLE}",
-                path=path,
-                where=f"[envelope] {key}",
-            )
         name, dim, pair = PROFILE_KEYS[key]
         items = raw if pair else [raw]
         if not isinstance(items, list) or len(items) != (2 if pair else 1):

@@ -13,18 +13,7 @@ from numpy.typing import NDArray
 from fusion import earth
 from fusion.rotation import wrap_pi
 from fusion.states import Layout
-
-
-@dataclass
-class NavSeries:
-    """A navigation solution over time: lat, lon (rad), h (m), v_n (S, 3) m/s, euler (S, 3) rad."""
-
-    t: NDArray
-    lat: NDArray
-    lon: NDArray
-    h: NDArray
-    v_n: NDArray
-    euler: NDArray
+from fusion.streams import NavSeries
 
 
 def nav_error(est: NavSeries, truth: NavSeries) -> dict[str, NDArray]:

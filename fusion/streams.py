@@ -27,11 +27,11 @@ class ImuStream:
 
 
 @dataclass
-class TruthStream:
-    """The consistent motion at the output rate.
+class NavSeries:
+    """A navigation solution over time (truth, or an estimate).
 
-    t : (K+1,) s; lat, lon : (K+1,) rad; h : (K+1,) m; v_n : (K+1, 3) m/s on (N, H, E);
-    euler : (K+1, 3) rad, (psi, theta, gamma).
+    t : (S,) s; lat, lon : (S,) rad; h : (S,) m; v_n : (S, 3) m/s on (N, H, E);
+    euler : (S, 3) rad, (psi, theta, gamma).
     """
 
     t: NDArray
@@ -40,6 +40,12 @@ class TruthStream:
     h: NDArray
     v_n: NDArray
     euler: NDArray
+
+
+@dataclass
+class TruthStream(NavSeries):
+    """The consistent motion at the output rate: a :class:`NavSeries` of K+1 samples, one at
+    each IMU step's start and the last at the end of the last step."""
 
 
 @dataclass

@@ -36,12 +36,11 @@ from __future__ import annotations
 
 import difflib
 import math
-import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from foundation.errors import InputError
+from foundation.toml_input import read_toml
 from foundation.units import QuantityError, parse_quantity, unit_factor
 
 
@@ -195,21 +194,11 @@ def load_column_map(columns: str | Path) -> ColumnMap:
         message names the map file and the key.
     """
     path = _find_map(columns)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"at line (\d+), column (\d+)", str(exc))
-        where = f"line {m[1]}, column {m[2]}" if m else None
-        raise InputError(
-            f"the column map is not valid TOML ({exc}).",
-            'Fix the syntax: every entry is  name = "value"  under a [section] header.',
-            path=path,
-            where=where,
-        ) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(
-            f"the column map cannot be read ({exc}).", "Save it as UTF-8 text.", path=path
-        ) from None
+    doc = read_toml(
+        path,
+        "the column map",
+        'Fix the syntax: every entry is  name = "value"  under a [section] header.',
+    )
 
     def bad(key: str, what: str, fix: str) -> InputError:
         return InputError(what, fix, path=path, where=f"key '{key}'")

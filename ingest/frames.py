@@ -32,8 +32,10 @@ Attitude angles need no conversion: heading (clockwise from north), pitch (nose 
 physical axes. In matrix form ``C_nb = T_ned2nhe @ C_ned_frd @ T_xyz2frd`` where ``C_ned_frd``
 is the textbook direction-cosine matrix of the same three angles.
 
-Every function accepts array_like input with a trailing axis of 3 (vectors) or trailing axes of
-(3, 3) (covariances) and broadcasts over any leading axes; the output is a new float array.
+Every function accepts array_like input with a trailing axis of 3 and broadcasts over any
+leading axes; the output is a new float array. A covariance maps as ``T P T^T`` with the
+matrices ``T_*`` below; nothing needs one yet: the logs give per-axis standard deviations,
+and those of the MCAP's ENU covariance are permuted by :func:`enu2nhe`, which flips no sign.
 """
 
 from __future__ import annotations
@@ -60,15 +62,10 @@ def _vectors(v: ArrayLike, t: NDArray) -> NDArray:
     a = np.asarray(v, dtype=float)
     if a.ndim < 1 or a.shape[-1] != 3:
         raise ValueError(f"expected vectors with a trailing axis of 3, got shape {a.shape}")
-    # v' = T v for every leading index; matmul with T^T on the right broadcasts over them.
-    return a @ t.T
-
-
-def _covariances(p: ArrayLike, t: NDArray) -> NDArray:
-    a = np.asarray(p, dtype=float)
-    if a.ndim < 2 or a.shape[-2:] != (3, 3):
-        raise ValueError(f"expected covariances with trailing axes (3, 3), got shape {a.shape}")
-    return t @ a @ t.T
+    # v' = T v as an index and a sign rather than a product: exact, and a NaN or infinite
+    # component stays in its own axis instead of spreading (0 * inf is NaN).
+    source = np.argmax(np.abs(t), axis=1)
+    return a[..., source] * t[np.arange(3), source]
 
 
 def ned2nhe(v: ArrayLike) -> NDArray:
@@ -99,33 +96,3 @@ def frd2xyz(v: ArrayLike) -> NDArray:
 def xyz2frd(v: ArrayLike) -> NDArray:
     """Body (forward, up, right) components to (forward, right, down); shape (..., 3)."""
     return _vectors(v, T_XYZ2FRD)
-
-
-def ned2nhe_cov(p: ArrayLike) -> NDArray:
-    """Covariance on (N, E, D) to (N, H, E), ``T P T^T``; shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_NED2NHE)
-
-
-def nhe2ned_cov(p: ArrayLike) -> NDArray:
-    """Covariance on (N, H, E) to (N, E, D); shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_NHE2NED)
-
-
-def enu2nhe_cov(p: ArrayLike) -> NDArray:
-    """Covariance on (E, N, U) to (N, H, E); shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_ENU2NHE)
-
-
-def nhe2enu_cov(p: ArrayLike) -> NDArray:
-    """Covariance on (N, H, E) to (E, N, U); shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_NHE2ENU)
-
-
-def frd2xyz_cov(p: ArrayLike) -> NDArray:
-    """Covariance on body (F, R, D) to (X, Y, Z) = (F, U, R); shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_FRD2XYZ)
-
-
-def xyz2frd_cov(p: ArrayLike) -> NDArray:
-    """Covariance on body (X, Y, Z) = (F, U, R) to (F, R, D); shape (..., 3, 3), unit^2."""
-    return _covariances(p, T_XYZ2FRD)

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from foundation.errors import InputError
 from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
+from ingest.frames import enu2nhe
 from ingest.mcap_schema import (
     _PAYLOAD_START,
     _U16,
@@ -77,7 +78,6 @@ from ingest.mcap_schema import (
     TRUTH_DEF,
     TRUTH_DTYPE,
     TRUTH_SCHEMA,
-    _enu_to_nhe,
     _telemetry_dtype,
 )
 
@@ -476,7 +476,7 @@ def _read(reader: _Reader) -> Streams:
             lon=np.radians(fix.arrays["lon_deg"]),
             h=fix.arrays["h"],
             v_n=vel.arrays["v_n"],
-            sigma_pos=np.ascontiguousarray(_enu_to_nhe(sigma_pos_enu)),
+            sigma_pos=np.ascontiguousarray(enu2nhe(sigma_pos_enu)),
             sigma_vel=vel.arrays["sigma"],
         ),
         baro=BaroStream(t=baro.t, h=baro.arrays["h"], sigma=baro.arrays["sigma"]),

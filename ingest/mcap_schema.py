@@ -15,9 +15,9 @@ Layout (:func:`describe_layout` returns this table):
 
 Conventions: geographic axes North, Up (H), East as in :mod:`fusion`; body axes X forward,
 Y up, Z right wing. ``/gnss/fix`` is a standard ``sensor_msgs/msg/NavSatFix``, so its
-covariance is in ROS's East-North-Up order; :func:`_nhe_to_enu` and :func:`_enu_to_nhe` are the
-only places that convert. Message ``sequence`` numbers count the messages of each topic from 0,
-and ``/telemetry`` message k is input row k.
+covariance is in ROS's East-North-Up order; :func:`ingest.frames.enu2nhe` and
+:func:`~ingest.frames.nhe2enu` convert it. Message ``sequence`` numbers count the messages of
+each topic from 0, and ``/telemetry`` message k is input row k.
 """
 
 from __future__ import annotations
@@ -59,8 +59,9 @@ MESSAGE_FIXED_BYTES = 2 + 4 + 8 + 8
 MESSAGE_INDEX_FIXED_BYTES = 2 + 4
 #: Uncompressed bytes per chunk: the library default, small enough for viewers to seek.
 CHUNK_TARGET_BYTES = 1 << 20
-#: zstd fast level -1: on noisy float64 it gives 4 % bigger files than the default level 3 but
-#: compresses 3x and decompresses 2x faster (any zstd decoder reads every level).
+#: zstd fast level -1: on noisy float64 files a little bigger than the default level 3's, but
+#: compressed and decompressed several times faster (``benchmarks/bench_choices.py`` measures
+#: both; any zstd decoder reads every level).
 ZSTD_LEVEL = -1
 COMPRESSION_ZSTD = "zstd"
 COMPRESSION_LZ4 = "lz4"
@@ -77,10 +78,6 @@ COVARIANCE_TYPE_DIAGONAL_KNOWN = 2
 #: Row-major 3x3 covariance: the flat indices of the diagonal.
 COVARIANCE_DIAGONAL = (0, 4, 8)
 COVARIANCE_SIZE = 9
-
-#: Axis permutations between our geographic order (N, H, E) and ROS's (E, N, U).
-ENU_FROM_NHE = (2, 0, 1)
-NHE_FROM_ENU = (1, 2, 0)
 
 #: Channel metadata keys of /telemetry (the column names also survive a file with no rows).
 TELEMETRY_COLUMNS_KEY = "columns"
@@ -304,16 +301,6 @@ def ns_to_seconds(ns: NDArray) -> NDArray[np.float64]:
         Times in s.
     """
     return np.asarray(ns, dtype=np.int64) / NS_PER_S
-
-
-def _nhe_to_enu(v: NDArray) -> NDArray:
-    """(..., 3) on our geographic axes (N, H, E) to ROS's (E, N, U). A pure permutation."""
-    return np.asarray(v)[..., ENU_FROM_NHE]
-
-
-def _enu_to_nhe(v: NDArray) -> NDArray:
-    """(..., 3) on ROS's (E, N, U) to our geographic axes (N, H, E). A pure permutation."""
-    return np.asarray(v)[..., NHE_FROM_ENU]
 
 
 # --------------------------------------------------------------------------------------------

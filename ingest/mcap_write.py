@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from foundation.atomic import atomic_output
 from fusion.streams import BaroStream, GnssStream, ImuStream, Streams, TruthStream
+from ingest.frames import nhe2enu
 from ingest.mcap_schema import (
     _FRAME_ID_CDR,
     _TRUTH_FIELDS,
@@ -98,7 +99,6 @@ from ingest.mcap_schema import (
     TRUTH_DTYPE,
     TRUTH_SCHEMA,
     ZSTD_LEVEL,
-    _nhe_to_enu,
     _telemetry_dtype,
     ns_to_seconds,
     seconds_to_ns,
@@ -202,7 +202,7 @@ def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
             ),
         )
     )
-    sigma_pos_enu = _nhe_to_enu(_check_shape("gnss.sigma_pos", gnss.sigma_pos, (g, 3)))
+    sigma_pos_enu = nhe2enu(_check_shape("gnss.sigma_pos", gnss.sigma_pos, (g, 3)))
     covariance = np.zeros((g, COVARIANCE_SIZE))
     covariance[:, COVARIANCE_DIAGONAL] = sigma_pos_enu**2
     gnss_ns = _times_ns(gnss.t, "gnss.t")

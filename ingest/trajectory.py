@@ -228,7 +228,8 @@ class PiecewisePolynomial:
 
     The same values as the B-spline (``PPoly.from_spline``), but with the interval found by
     arithmetic instead of a search, and the value and two derivatives from one gather of the
-    coefficients: several times faster than de Boor's algorithm for millions of points.
+    coefficients: much faster than de Boor's algorithm for millions of points
+    (``benchmarks/bench_choices.py`` measures both).
     """
 
     def __init__(self, spline: BSpline) -> None:

@@ -459,7 +459,3 @@ def cmd_export(args) -> int:
     frame = export.write(source, out, force=args.force)  # refuses before it reads
     console.print(f"{source} -> {_size(out)}: {len(frame)} rows, {len(frame.columns)} columns")
     return 0
-
-
-def dumps(obj: object) -> str:
-    return json.dumps(obj, indent=2, default=str)

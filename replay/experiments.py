@@ -41,12 +41,12 @@ from __future__ import annotations
 
 import itertools
 import time
-import tomllib
 from dataclasses import fields, replace
 from pathlib import Path
 
 from foundation.atomic import output_path, refuse_existing
 from foundation.errors import InputError
+from foundation.toml_input import read_toml, refuse_unknown
 from replay import options
 from replay.backends import make_backend
 from replay.results import write_csv
@@ -67,14 +67,7 @@ def parse_config(
     doc: dict, defaults: RunConfig = RunConfig(), path: Path | None = None, where: str = ""
 ) -> RunConfig:
     """A configuration from TOML keys over ``defaults`` (durations as "2000s" or seconds)."""
-    unknown = set(doc) - _CONFIG_KEYS
-    if unknown:
-        raise InputError(
-            f"unknown key(s) {', '.join(sorted(unknown))}.",
-            f"Configuration keys are {', '.join(sorted(_CONFIG_KEYS))}.",
-            path=path,
-            where=where or None,
-        )
+    refuse_unknown(doc, sorted(_CONFIG_KEYS), path=path, where=where or None)
     values = {}
     for key, value in doc.items():
         at = f"key '{key}'" + (f" in {where}" if where else "")
@@ -106,26 +99,10 @@ def compare_configs(
     return out + list(extra)
 
 
-def _load_toml(path: Path, what: str) -> dict:
-    """The TOML document at ``path``; a missing file or bad syntax is an :class:`InputError`."""
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{what} does not exist.", "Check the path.", path=path) from None
-    except IsADirectoryError:
-        raise InputError(f"{what} is a folder.", "Give the TOML file in it.", path=path) from None
-    except UnicodeDecodeError:
-        raise InputError(
-            f"{what} is not text (UTF-8).", "Give the TOML file, saved as UTF-8.", path=path
-        ) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML ({exc}).", "Fix the syntax.", path=path) from None
-
-
 def read_config_file(path: str | Path, defaults: RunConfig) -> list[RunConfig]:
     """``--config FILE``: one configuration as top-level keys, or several as ``[[config]]``."""
     path = Path(path)
-    doc = _load_toml(path, "the file")
+    doc = read_toml(path, "the file")
     if "config" in doc:
         return [
             parse_config(d, defaults, path, f"[[config]] #{i + 1}")
@@ -136,15 +113,9 @@ def read_config_file(path: str | Path, defaults: RunConfig) -> list[RunConfig]:
 
 def read_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
-    doc = _load_toml(path, "the sweep spec")
-    known = {"input", "columns", "seeds", "defaults", "grid", "config"}
-    unknown = set(doc) - known
-    if unknown:
-        raise InputError(
-            f"unknown key(s) {', '.join(sorted(unknown))}.",
-            f"Top-level keys are {', '.join(sorted(known))}.",
-            path=path,
-        )
+    doc = read_toml(path, "the sweep spec")
+    known = ("input", "columns", "seeds", "defaults", "grid", "config")
+    refuse_unknown(doc, known, path=path, where="the top level")
     if "input" not in doc:
         raise InputError("no input.", 'Add input = "flight.csv" (relative to the spec).', path=path)
     inp = (path.parent / options.parse("input", doc["input"], "key 'input'", path)).resolve()

@@ -20,6 +20,15 @@ import numpy as np
 
 from foundation.errors import InputError
 
+#: result columns of the first outage -> the attribute of :class:`fusion.summary.OutageFigures`
+OUTAGE_FIGURES = {
+    "outage_start_s": "start_s",
+    "outage_end_s": "end_s",
+    "radial_end_m": "radial_end_m",
+    "radial_max_m": "radial_max_m",
+    "radial_rms_m": "radial_rms_m",
+    "sigma_end_m": "sigma_end_m",
+}
 #: columns of the result files, in order (``time_*`` are wall-clock and not reproducible)
 COLUMNS = [
     "key",
@@ -37,12 +46,7 @@ COLUMNS = [
     "baro",
     "smooth",
     "outage_s",
-    "outage_start_s",
-    "outage_end_s",
-    "radial_end_m",
-    "radial_max_m",
-    "radial_rms_m",
-    "sigma_end_m",
+    *OUTAGE_FIGURES,
     "rms_horizontal_m",
     "rms_up_m",
     "rms_velocity_horizontal_mps",

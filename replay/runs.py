@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.results import OUTAGE_FIGURES
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -187,30 +189,12 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
         "time_filter_s": time.perf_counter() - t0,
         "time_filter_cpu_s": time.thread_time() - c0,
     }
-    nan = float("nan")
     fig = run_figures(res)  # the figures `replay run` prints and `replay report` reads back
-    if fig.outages:
-        o = fig.outages[0]
-        row |= {
-            "outage_start_s": o.start_s,
-            "outage_end_s": o.end_s,
-            "radial_end_m": o.radial_end_m,
-            "radial_max_m": o.radial_max_m,
-            "radial_rms_m": o.radial_rms_m,
-            "sigma_end_m": o.sigma_end_m,
-        }
-    else:
-        row |= dict.fromkeys(
-            (
-                "outage_start_s",
-                "outage_end_s",
-                "radial_end_m",
-                "radial_max_m",
-                "radial_rms_m",
-                "sigma_end_m",
-            ),
-            nan,
-        )
+    first = fig.outages[0] if fig.outages else None
+    row |= {
+        column: getattr(first, name) if first else float("nan")
+        for column, name in OUTAGE_FIGURES.items()
+    }
     row |= {
         "rms_horizontal_m": fig.rms_horizontal_m,
         "rms_up_m": fig.rms_position_m[1],

@@ -13,9 +13,9 @@ from fusion.rotation import euler2mat
 from ingest import frames
 
 PAIRS = [
-    (frames.ned2nhe, frames.nhe2ned, frames.ned2nhe_cov, frames.nhe2ned_cov),
-    (frames.enu2nhe, frames.nhe2enu, frames.enu2nhe_cov, frames.nhe2enu_cov),
-    (frames.frd2xyz, frames.xyz2frd, frames.frd2xyz_cov, frames.xyz2frd_cov),
+    (frames.ned2nhe, frames.nhe2ned, frames.T_NED2NHE),
+    (frames.enu2nhe, frames.nhe2enu, frames.T_ENU2NHE),
+    (frames.frd2xyz, frames.xyz2frd, frames.T_FRD2XYZ),
 ]
 IDS = ["ned", "enu", "frd"]
 
@@ -55,45 +55,49 @@ def test_proper_rotations(t):
     assert not t.flags.writeable
 
 
-@pytest.mark.parametrize(("fwd", "back", "fwd_cov", "back_cov"), PAIRS, ids=IDS)
+@pytest.mark.parametrize(("fwd", "back", "t"), PAIRS, ids=IDS)
 @settings(max_examples=50)
 @given(v=vectors)
-def test_vector_round_trip_and_norm(fwd, back, fwd_cov, back_cov, v):
+def test_vector_round_trip_and_norm(fwd, back, t, v):
     out = fwd(v)
     assert out.shape == v.shape
     np.testing.assert_array_equal(back(out), v)
     np.testing.assert_array_equal(np.sort(np.abs(out), axis=-1), np.sort(np.abs(v), axis=-1))
 
 
-@pytest.mark.parametrize(("fwd", "back", "fwd_cov", "back_cov"), PAIRS, ids=IDS)
+@pytest.mark.parametrize(("fwd", "back", "t"), PAIRS, ids=IDS)
 @settings(max_examples=50)
 @given(a=hnp.arrays(float, (3,), elements=finite), b=hnp.arrays(float, (3,), elements=finite))
-def test_cross_product_preserved(fwd, back, fwd_cov, back_cov, a, b):
+def test_cross_product_preserved(fwd, back, t, a, b):
     np.testing.assert_allclose(np.cross(fwd(a), fwd(b)), fwd(np.cross(a, b)), rtol=1e-12,
                                atol=1e-6)  # fmt: skip
 
 
-@pytest.mark.parametrize(("fwd", "back", "fwd_cov", "back_cov"), PAIRS, ids=IDS)
+@pytest.mark.parametrize(("fwd", "back", "t"), PAIRS, ids=IDS)
 @settings(max_examples=50)
 @given(m=hnp.arrays(float, (2, 3, 3), elements=st.floats(-100.0, 100.0)))
-def test_covariance_matches_vectors(fwd, back, fwd_cov, back_cov, m):
+def test_covariance_matches_vectors(fwd, back, t, m):
+    """The matrix T of each pair maps a covariance as T P T^T, consistently with its vectors."""
     p = m @ np.swapaxes(m, -1, -2)  # symmetric positive semi-definite, batch of 2
-    q = fwd_cov(p)
-    assert q.shape == p.shape
-    np.testing.assert_array_equal(back_cov(q), p)
-    np.testing.assert_array_equal(q, np.swapaxes(q, -1, -2))
+    q = t @ p @ t.T
+    np.testing.assert_array_equal(t.T @ q @ t, p)
     # Var(u . x) is the same whichever axes x is written on.
     u = np.array([0.3, -1.2, 2.0])
     np.testing.assert_allclose(fwd(u) @ q @ fwd(u), u @ p @ u, rtol=1e-12, atol=1e-9)
 
 
-def test_covariance_known():
-    p = np.diag([1.0, 4.0, 9.0])  # NED: sigma N 1, E 2, D 3
-    np.testing.assert_array_equal(frames.ned2nhe_cov(p), np.diag([1.0, 9.0, 4.0]))
-    p = np.zeros((3, 3))
-    p[0, 2] = p[2, 0] = 0.5  # FRD: forward and down correlated
-    q = frames.frd2xyz_cov(p)
-    assert q[0, 1] == q[1, 0] == -0.5 and np.count_nonzero(q) == 2
+@pytest.mark.parametrize(("fwd", "back", "t"), PAIRS, ids=IDS)
+@settings(max_examples=50)
+@given(v=vectors)
+def test_vectors_are_the_matrix_product(fwd, back, t, v):
+    np.testing.assert_array_equal(fwd(v), v @ t.T)
+    np.testing.assert_array_equal(back(v), v @ t)
+
+
+def test_non_finite_components_stay_in_their_axis():
+    """An index and a sign, not a product: 0 * inf would smear a NaN into the other axes."""
+    out = frames.ned2nhe([np.inf, 1.0, np.nan])
+    assert out[0] == np.inf and np.isnan(out[1]) and out[2] == 1.0
 
 
 def _c_ned_frd(psi, theta, phi):
@@ -124,5 +128,3 @@ def test_attitude_angles_mean_the_same(psi, theta, gamma):
 def test_bad_shapes():
     with pytest.raises(ValueError, match="trailing axis of 3"):
         frames.ned2nhe([1.0, 2.0])
-    with pytest.raises(ValueError, match=r"\(3, 3\)"):
-        frames.ned2nhe_cov(np.eye(2))

@@ -307,13 +307,6 @@ def test_navsatfix_covariance_is_enu(mcap_file, streams):
         assert fix.latitude == np.degrees(gnss.lat[k]) and fix.altitude == gnss.h[k]
 
 
-def test_local_permutation_agrees_with_ingest_frames():
-    frames = pytest.importorskip("ingest.frames")
-    v = np.random.default_rng(SEED).normal(size=(5, 3))
-    np.testing.assert_array_equal(mcap_schema._nhe_to_enu(v), frames.nhe2enu(v))
-    np.testing.assert_array_equal(mcap_schema._enu_to_nhe(v), frames.enu2nhe(v))
-
-
 def test_cdr_bytes_match_the_mcap_ros2_serialiser(mcap_file):
     """Our numpy records hold exactly the bytes mcap_ros2 would write for the same messages."""
     count = 5
