@@ -32,7 +32,7 @@ from fusion.measurements import MEASUREMENTS
 from fusion.profile import Profile
 from fusion.result import Event, FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat, wrap_2pi, wrap_pi
-from fusion.states import BLOCKS, INSTRUMENT_33, Layout, layout_for
+from fusion.states import BLOCKS, INSTRUMENT_33, NAVIGATION, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from fusion.streams import Streams
 
@@ -283,14 +283,11 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
             np.eye(3) * ALIGNED_VELOCITY_SIGMA**2
         )
         # attitude: noise plus the instrument errors' effect, with its correlations
-        sens = {
-            "gyro_bias": al.d_euler_d_gyro[:, 0:3],
-            "gyro_scale": al.d_euler_d_gyro[:, 3:6],
-            "gyro_misalignment": al.d_euler_d_gyro[:, 6:12],
-            "accel_bias": al.d_euler_d_accel[:, 0:3],
-            "accel_scale": al.d_euler_d_accel[:, 3:6],
-            "accel_misalignment": al.d_euler_d_accel[:, 6:12],
-        }
+        # the alignment's sensitivity columns: each triad's bias, scale, misalignment in turn
+        sens = {}
+        for triad, d_euler in (("gyro", al.d_euler_d_gyro), ("accel", al.d_euler_d_accel)):
+            cols = Layout(tuple(f"{triad}_{kind}" for kind in ("bias", "scale", "misalignment")))
+            sens |= {name: d_euler[:, cols.index[name]] for name in cols.blocks}
         sig_all = profile.sigmas()
         att = layout.index["attitude"]
         p_att = al.noise_cov.copy()
@@ -345,7 +342,11 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
     # a real log starts from the autopilot's estimate itself
     d = np.zeros(n_nav) if real_log else rng.normal(0.0, 1.0, n_nav) * sig_nav
     state = NavState.from_euler(
-        tr.lat[0] + d[1], tr.lon[0] + d[0], tr.h[0] + d[2], tr.v_n[0] + d[3:6], tr.euler[0] + d[6:9]
+        tr.lat[0] + d[layout.pos("position", "lat")],
+        tr.lon[0] + d[layout.pos("position", "lon")],
+        tr.h[0] + d[layout.pos("position", "h")],
+        tr.v_n[0] + d[layout.index["velocity"]],
+        tr.euler[0] + d[layout.index["attitude"]],
     )
     return _Init(state, p0, 0, [], {"alignment_s": 0.0})
 
@@ -476,13 +477,15 @@ def assemble(streams: Streams, config: FilterConfig, su: Setup, rec: Records) ->
 
 def _sins_error(ins: NavSeries, truth: NavSeries) -> NDArray:
     """The SINS navigation error (INS - truth) in state units, (S, 9)."""
-    e = np.empty((len(ins.t), 9))
-    e[:, 0] = wrap_pi(ins.lon - truth.lon)
-    e[:, 1] = ins.lat - truth.lat
-    e[:, 2] = ins.h - truth.h
-    e[:, 3:6] = ins.v_n - truth.v_n
-    e[:, 6:9] = ins.euler - truth.euler
-    e[:, 6] = wrap_pi(e[:, 6])
+    nav = Layout(NAVIGATION)
+    e = np.empty((len(ins.t), nav.size))
+    e[:, nav.pos("position", "lon")] = wrap_pi(ins.lon - truth.lon)
+    e[:, nav.pos("position", "lat")] = ins.lat - truth.lat
+    e[:, nav.pos("position", "h")] = ins.h - truth.h
+    e[:, nav.index["velocity"]] = ins.v_n - truth.v_n
+    e[:, nav.index["attitude"]] = ins.euler - truth.euler
+    heading = nav.pos("attitude", "heading")
+    e[:, heading] = wrap_pi(e[:, heading])
     return e
 
 
