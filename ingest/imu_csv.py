@@ -66,7 +66,7 @@ COLUMNS = ("time_s", *GYRO, *ACCEL, *GNSS_POS, *GNSS_VEL, *GNSS_SIGMA, *REF_POS,
 
 def read_imu_csv(path: str | Path) -> RawLog:
     """Parse an IMU + GNSS CSV (see the module docstring) into :class:`RawLog`."""
-    from ingest.telemetry import _parse_csv
+    from ingest.telemetry_csv import _parse_csv
 
     path = Path(path)
     data = read_bytes(path, "IMU + GNSS file")

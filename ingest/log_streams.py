@@ -78,7 +78,7 @@ from ingest.rawlog import (
     euler_from_quaternion,
     utc_text,
 )
-from ingest.telemetry import UP_FORCE_RANGE
+from ingest.telemetry_checks import UP_FORCE_RANGE
 
 #: s; an IMU dropout longer than this cannot be bridged by holding the last rate
 MAX_IMU_GAP_S = 0.5

@@ -21,7 +21,7 @@ from foundation.errors import InputError
 from foundation.units import STANDARD_GRAVITY
 from fusion.rotation import wrap_pi
 from ingest import frames
-from ingest.telemetry import MAX_HEIGHT_M, MAX_SPEED_MPS, MIN_HEIGHT_M
+from ingest.telemetry_checks import MAX_HEIGHT_M, MAX_SPEED_MPS, MIN_HEIGHT_M
 
 FORMATS = ("auto", "telemetry", "ulog", "imu-csv")
 ULOG_SUFFIXES = (".ulg", ".ulog")

@@ -59,7 +59,7 @@ from ingest.consistency import WINDOW_S as AGREEMENT_WINDOW_S
 from ingest.envelope import Figures, measure, verdict
 from ingest.noise import clipped_rms, difference_sigma
 from ingest.smoothing import MAX_CUTOFF_S, Smoothness, choose_cutoff
-from ingest.telemetry import MAX_SPECIFIC_FORCE
+from ingest.telemetry_checks import MAX_SPECIFIC_FORCE
 from ingest.trajectory import (
     ChannelFit,
     FitSettings,

@@ -30,12 +30,8 @@ from foundation.errors import InputError
 from fusion.profile import load_profile
 from ingest.column_map import CANONICAL, load_column_map
 from ingest.segments import split_segments
-from ingest.telemetry import (
-    GAP_MAX_S,
-    LATE_MAX_S,
-    Telemetry,
-    read_telemetry,
-)
+from ingest.telemetry import Telemetry, read_telemetry
+from ingest.telemetry_csv import GAP_MAX_S, LATE_MAX_S
 from ingest.ulog import log_to_streams, read_imu_csv, read_ulog
 from replay.cli import main
 from tests import fuzz_inputs
