@@ -2,8 +2,8 @@
 
 ``errors`` (the one-paragraph :class:`~foundation.errors.InputError`), ``atomic`` (outputs
 whole or not at all, checked before the work), ``units`` (the one quantity parser, with
-dimensions), ``toml_input`` (the one reader of users' TOML files), ``progress`` (the per-stage
-progress bars and tables the stages report through).
+dimensions), ``input_files`` (reading the files users give: bytes, TOML), ``progress``
+(the per-stage progress bars and tables the stages report through).
 
 Layers, each importing only those below it (checked by import-linter in CI)::
 
@@ -12,7 +12,7 @@ Layers, each importing only those below it (checked by import-linter in CI)::
     ingest        telemetry and logs -> consistent motion -> IMU, GNSS, baro -> MCAP
     fusion        earth, rotation, states, profiles, strapdown, error model, filter, smoother,
                   observability, summary
-    foundation    errors, atomic outputs, units, TOML input, progress
+    foundation    errors, atomic outputs, units, input files, progress
 """
 
 __version__ = "0.1.0"

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
-from foundation.toml_input import read_toml, refuse_unknown
+from foundation.input_files import read_toml, refuse_unknown
 from foundation.units import FACTORS, STANDARD_GRAVITY, QuantityError, parse_quantity
 from fusion.states import BLOCKS, INSTRUMENT_33
 

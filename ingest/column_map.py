@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from foundation.errors import InputError
-from foundation.toml_input import read_toml
+from foundation.input_files import read_toml
 from foundation.units import QuantityError, parse_quantity, unit_factor
 
 

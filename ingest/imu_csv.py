@@ -37,6 +37,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
+from foundation.input_files import read_bytes
 from ingest import frames
 from ingest.rawlog import (
     DEFAULT_SIGMA_H_M,
@@ -49,7 +50,6 @@ from ingest.rawlog import (
     is_unix_time,
     listing,
     quaternion_from_euler,
-    read_bytes,
 )
 
 GYRO = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
@@ -69,7 +69,7 @@ def read_imu_csv(path: str | Path) -> RawLog:
     from ingest.telemetry_csv import _parse_csv
 
     path = Path(path)
-    data = read_bytes(path, "IMU + GNSS file")
+    data = read_bytes(path, "the IMU + GNSS file")
     df, lines, _ = _parse_csv(path, data)
     header = list(df.columns)
     required = ("time_s", *GYRO, *ACCEL)

@@ -181,26 +181,6 @@ def listing(names: list[str]) -> str:
     return ", ".join(clean) + more
 
 
-def read_bytes(path: Path, what: str) -> bytes:
-    """The file's bytes; a missing or unreadable file is an :class:`InputError`."""
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(
-            f"the {what} does not exist.", "Check the path and the name.", path=path
-        ) from None
-    except IsADirectoryError:
-        raise InputError(
-            f"the {what} is a folder.", "Give the log file inside it.", path=path
-        ) from None
-    except OSError as exc:
-        raise InputError(
-            f"the {what} cannot be read ({exc.strerror}).",
-            "Check that it is a readable file.",
-            path=path,
-        ) from None
-
-
 def increasing(t: NDArray) -> NDArray:
     """Indices of the samples later than every one before them: a receiver republishes a
     fix now and then, and the first copy is the one to keep."""

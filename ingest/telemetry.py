@@ -68,6 +68,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
+from foundation.input_files import read_bytes
 from fusion.rotation import wrap_2pi, wrap_pi
 from ingest import frames
 from ingest.column_map import (
@@ -201,18 +202,7 @@ def read_telemetry(
     """
     path = Path(path)
     cmap = load_column_map(columns) if columns is not None else ColumnMap()
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(
-            "the telemetry file does not exist.", "Check the path and the name.", path=path
-        ) from None
-    except OSError as exc:
-        raise InputError(
-            f"the telemetry file cannot be read ({exc.strerror}).",
-            "Check that it is a readable file.",
-            path=path,
-        ) from None
+    data = read_bytes(path, "the telemetry file")
     sha256 = hashlib.sha256(data).hexdigest()
     df, lines, _ = _parse_csv(path, data)
     df, lines = one_aircraft(path, df, lines, aircraft)

@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
+from foundation.input_files import read_bytes
 from fusion.rotation import wrap_pi
 from ingest import frames
 from ingest.imu_csv import read_imu_csv
@@ -72,7 +73,6 @@ from ingest.rawlog import (
     increasing,
     listing,
     quaternion_from_euler,
-    read_bytes,
     spikes,
 )
 from ingest.ulog_imu import US, read_imu
@@ -261,7 +261,7 @@ def read_ulog(path: str | Path) -> RawLog:
     from pyulog import ULog
 
     path = Path(path)
-    data = read_bytes(path, "log file")
+    data = read_bytes(path, "the log file")
     if not data.startswith(ULOG_MAGIC):
         raise InputError(
             f"the file is not a PX4 ULog: it does not start with the ULog header (it starts "

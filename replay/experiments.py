@@ -46,7 +46,7 @@ from pathlib import Path
 
 from foundation.atomic import output_path, refuse_existing
 from foundation.errors import InputError
-from foundation.toml_input import read_toml, refuse_unknown
+from foundation.input_files import read_toml, refuse_unknown
 from replay import options
 from replay.backends import make_backend
 from replay.results import write_csv

@@ -1,11 +1,11 @@
-"""foundation.toml_input: every way a user's TOML file fails is one paragraph naming it."""
+"""foundation.input_files: every way a user's file fails to be read is one paragraph naming it."""
 
 from __future__ import annotations
 
 import pytest
 
 from foundation.errors import InputError
-from foundation.toml_input import read_toml, refuse_unknown
+from foundation.input_files import read_toml, refuse_unknown
 
 
 @pytest.mark.parametrize(

@@ -1,8 +1,9 @@
-"""The one reader of the TOML files users write (profiles, column maps, sweep specs, configs).
+"""Reading the files users give: telemetry and logs as bytes, their TOML files (profiles,
+column maps, sweep specs, configs) as documents.
 
 Every way such a file can fail to be read is one :class:`~foundation.errors.InputError` that
-names the file (and for a syntax error the line and column); a key the file's format does not
-know is refused with the keys it does know.
+names the file (and for a TOML syntax error the line and column); a key the file's format does
+not know is refused with the keys it does know.
 """
 
 from __future__ import annotations
@@ -18,6 +19,35 @@ from foundation.errors import InputError
 _POSITION = re.compile(r"at line (\d+), column (\d+)")
 
 
+def read_bytes(path: Path, what: str) -> bytes:
+    """The bytes of the input file ``path``.
+
+    Parameters
+    ----------
+    path : the file
+    what : what the file is, for the message ("the log file", "the profile")
+
+    Raises
+    ------
+    InputError
+        Missing, a folder, or unreadable.
+    """
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(
+            f"{what} does not exist.", "Check the path and the name.", path=path
+        ) from None
+    except IsADirectoryError:
+        raise InputError(f"{what} is a folder.", "Give the file inside it.", path=path) from None
+    except OSError as exc:
+        raise InputError(
+            f"{what} cannot be read ({exc.strerror or exc}).",
+            "Check that it is a readable file.",
+            path=path,
+        ) from None
+
+
 def read_toml(path: Path, what: str, syntax_fix: str = "Fix the syntax.") -> dict:
     """The TOML document at ``path``, read as UTF-8.
 
@@ -30,21 +60,13 @@ def read_toml(path: Path, what: str, syntax_fix: str = "Fix the syntax.") -> dic
     Raises
     ------
     InputError
-        Missing, a folder, unreadable, not UTF-8 text, or not valid TOML.
+        Missing, a folder, unreadable (:func:`read_bytes`), not UTF-8 text, or not valid TOML.
     """
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{what} does not exist.", "Check the path.", path=path) from None
-    except IsADirectoryError:
-        raise InputError(f"{what} is a folder.", "Give the TOML file in it.", path=path) from None
+        text = read_bytes(path, what).decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(
             f"{what} is not text (UTF-8).", "Give the TOML file, saved as UTF-8.", path=path
-        ) from None
-    except OSError as exc:
-        raise InputError(
-            f"{what} cannot be read ({exc.strerror or exc}).", "Check its permissions.", path=path
         ) from None
     try:
         return tomllib.loads(text)
