@@ -14,6 +14,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from foundation.atomic import atomic_output
+from fusion import error_budget as eb
+from ingest.motion_study import NOTIONS, MotionStudy, class_table, legend
+from ingest.motions import MOTIONS
 from recordings import TIMELINE
 from recordings import blueprint as bp
 from recordings.rrd import lines, new_stream, send_series
@@ -40,6 +43,50 @@ def write_study(
         finally:
             rec.disconnect()
     return Path(path)
+
+
+def write_observability_rrd(path: Path, studies: list[MotionStudy], force: bool) -> None:
+    """Bar charts of the shares, sigma ratios and singular values per motion, the tables as
+    text (:func:`write_study`): the recording of ``replay observability``."""
+    names = studies[0].names
+    heads = ["quantity"] + [s.name for s in studies]
+    md = []
+    for which, title in NOTIONS.items():
+        md += [f"### {title}", "", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+        md += ["| " + " | ".join(r) + " |" for r in class_table(studies, which)]
+        md += [""]
+    md += [f"legend: {legend()}", "", "quantities (bars, in this order):"]
+    md += [f"{i}. {n}" for i, n in enumerate(names)]
+    documents, bars = {"observability/table": "\n".join(md)}, {}
+    for s in studies:
+        base = f"observability/{MOTIONS[s.name].number}_{s.name}"
+        bars |= {
+            f"{base}/null_share_algebraic": [c.algebraic.null_share for c in s.cells],
+            f"{base}/sigma_ratio_noise_free": [c.noise_free_ratio for c in s.cells],
+            f"{base}/sigma_ratio_filter": [c.estimability.ratio for c in s.cells],
+            f"{base}/log10_singular_values": np.log10(np.maximum(s.spectrum.singular, 1e-300)),
+        }
+        documents[f"{base}/classes"] = "\n".join(
+            f"{n}: algebraic {c.algebraic.symbol}, estimability {c.estimability.symbol}"
+            + (f" ({c.reason()})" if not c.agree else "")
+            for n, c in zip(names, s.cells, strict=True)
+        )
+    write_study(path, "replay-observability", documents, bars, force=force)
+
+
+def write_sensitivity_rrd(path: Path, responses: list[eb.Response], rows, heads) -> None:
+    """The recording of ``replay sensitivity``: its table (``rows`` under ``heads``) as text,
+    the shares dr* of every error and of every kind as bar charts per condition."""
+    md = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    md += ["", "bars: " + ", ".join(responses[0].names)]
+    documents, bars = {"sensitivity/table": "\n".join(md)}, {}
+    for i, r in enumerate(responses):
+        base = f"sensitivity/{i}_{r.label.split()[0]}"
+        bars[f"{base}/dr_star_percent"] = r.shares
+        bars[f"{base}/by_kind_percent"] = list(eb.kind_totals(r.names, r.shares).values())
+        documents[f"{base}/label"] = r.label
+    write_study(path, "replay-sensitivity", documents, bars)
 
 
 def _slug(label: str) -> str:

@@ -23,6 +23,7 @@ from fusion import observability_measures as om
 from fusion import observability_study as ost
 from fusion.profile import load_profile
 from fusion.states import LAYOUT_15, LAYOUT_33
+from ingest import motion_study as ms
 from replay import observability_cmd as oc
 
 PROFILE = load_profile("navigation")
@@ -30,8 +31,8 @@ DURATION_S = 600.0
 
 
 @functools.cache
-def stationary_study(states: int = 33) -> oc.MotionStudy:
-    return oc.study_motion("stationary", DURATION_S, PROFILE, seed=0, states=states)
+def stationary_study(states: int = 33) -> ms.MotionStudy:
+    return ms.study_motion("stationary", DURATION_S, PROFILE, seed=0, states=states)
 
 
 def _random_points(rng: np.random.Generator, n: int):
@@ -118,8 +119,8 @@ def test_closed_form_linear_combination():
 def test_sliding_window_equals_the_window_matrix():
     """The batched sliding window (a node every step) at its last evaluation is the stacked M
     of the same steps."""
-    traj = oc.motion_trajectory("stationary", DURATION_S)
-    result, _ = oc.run_motion(oc.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    traj = ms.motion_trajectory("stationary", DURATION_S)
+    result, _ = ms.run_motion(ms.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
     lin = ob.linearise_run(result, PROFILE)
     window = 60.0
     series = ob.observability_series(lin, window_s=window, node_spacing_s=1.0, t=result.t)
@@ -134,8 +135,8 @@ def test_sliding_window_equals_the_window_matrix():
 
 
 def test_fill_puts_the_measures_into_the_run():
-    traj = oc.motion_trajectory("psi_rotation", DURATION_S)
-    result, _ = oc.run_motion(oc.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    traj = ms.motion_trajectory("psi_rotation", DURATION_S)
+    result, _ = ms.run_motion(ms.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
     series = ob.fill(result, PROFILE)
     s_len, n = len(result.t), result.filt.layout.size
     assert result.filt.mu.shape == (s_len,) and result.filt.mu_i.shape == (s_len, n)
@@ -162,8 +163,8 @@ def test_fill_in_chunks_equals_the_whole_run(window_s: float, spacing_s: float):
     """Chunks of 153 steps (a whole number of node segments, not of the run) and of 11 windows
     give the measures of the whole run linearised at once. With 7 s nodes over 600 steps the
     first segment is short, and 30-node windows make a chunk's recursion start early."""
-    traj = oc.motion_trajectory("psi_rotation", DURATION_S)
-    result, _ = oc.run_motion(oc.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    traj = ms.motion_trajectory("psi_rotation", DURATION_S)
+    result, _ = ms.run_motion(ms.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
     whole = ob.observability_series(
         ob.linearise_run(result, PROFILE), window_s, spacing_s, result.t
     )
@@ -182,7 +183,7 @@ def test_fill_in_chunks_equals_the_whole_run(window_s: float, spacing_s: float):
 # --- the stationary base --------------------------------------------------------------------------
 
 
-def _cell(study: oc.MotionStudy, name: str) -> oc.Cell:
+def _cell(study: ms.MotionStudy, name: str) -> ms.Cell:
     return study.cells[study.names.index(name)]
 
 
@@ -232,7 +233,7 @@ def test_stationary_east_gyro_drift_is_bound_up_with_heading():
 
 def test_common_rotation_is_unobservable_and_reported():
     study = stationary_study()
-    assert np.all(study.common_rotation["nominal"] < oc.COMMON_ROTATION_RTOL)
+    assert np.all(study.common_rotation["nominal"] < ms.COMMON_ROTATION_RTOL)
     basis = ost.common_rotation_basis(np.radians([30.0, 1.2, -0.8]), LAYOUT_33)
     assert np.linalg.matrix_rank(basis) == 3
     # no misalignment is observable by itself
@@ -243,8 +244,8 @@ def test_common_rotation_is_unobservable_and_reported():
 
 
 def test_study_command_writes_the_table(tmp_path, monkeypatch):
-    subset = {k: oc.MOTIONS[k] for k in ("stationary", "turn")}
-    monkeypatch.setattr(oc, "MOTIONS", subset)
+    subset = {k: ms.MOTIONS[k] for k in ("stationary", "turn")}
+    monkeypatch.setattr(ms, "MOTIONS", subset)
     out = tmp_path / "obs.csv"
 
     class Args:
@@ -284,8 +285,8 @@ SENS_S = 2000.0
 
 @functools.cache
 def _stationary_response(aligned: bool) -> eb.Response:
-    traj = oc.motion_trajectory("stationary", SENS_S, heading_deg=0.0)
-    align = oc.SENSITIVITY_ALIGNMENT_S if aligned else 0.0
+    traj = ms.motion_trajectory("stationary", SENS_S, heading_deg=0.0)
+    align = ms.SENSITIVITY_ALIGNMENT_S if aligned else 0.0
     return eb.free_inertial_response(traj, 0.0, SENS_S, PROFILE, "stat0", align_s=align)
 
 
@@ -318,7 +319,7 @@ def test_requirements_allocation_and_forward_check():
     # on a short stationary run: derive, then the SINS with draws of those errors agrees with
     # the linear model and stays within the bound
     duration, bound = 600.0, 200.0
-    traj = oc.motion_trajectory("stationary", duration)
+    traj = ms.motion_trajectory("stationary", duration)
     resp = eb.free_inertial_response(traj, 0.0, duration, PROFILE, "stationary")
     sig = eb.allocate(eb.kind_peaks(resp.names, resp.per_unit), bound)
     check = eb.verify(traj, duration, sig, runs=3, seed=0, name="stationary")

@@ -16,10 +16,10 @@ import pytest
 from fusion import observability as ob
 from fusion.profile import load_profile
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33
+from ingest import motion_study as ms
 from recordings import blueprint as bp
 from recordings import rrd
 from recordings.reader import Recording
-from replay import observability_cmd as oc
 
 PROFILE = load_profile("navigation")
 
@@ -54,8 +54,8 @@ def test_correlation_legend_names_every_row(layout):
 
 @functools.cache
 def _recorded(tmp: str):
-    traj = oc.motion_trajectory("stationary", 300.0)
-    result, _ = oc.run_motion(oc.motion_streams(traj, 300.0, PROFILE, 0), PROFILE)
+    traj = ms.motion_trajectory("stationary", 300.0)
+    result, _ = ms.run_motion(ms.motion_streams(traj, 300.0, PROFILE, 0), PROFILE)
     ob.fill(result, PROFILE, window_s=100.0, node_spacing_s=10.0)
     path = rrd.write(result, f"{tmp}/stationary.rrd")
     return result, Recording(path)

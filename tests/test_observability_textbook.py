@@ -32,7 +32,7 @@ from fusion.error_model import system_matrices
 from fusion.measurements import measurement_matrices
 from fusion.profile import load_profile
 from fusion.states import LAYOUT_33
-from replay import observability_cmd as oc
+from ingest import motion_study as ms
 
 PROFILE = load_profile("navigation")
 LAT = np.radians(51.652)  # the project's airfield (ingest.motions)
@@ -266,7 +266,7 @@ def test_constant_up_specific_force_ties_offset_and_scale_factor():
 def _motion_classes(name: str) -> dict[str, cl.AlgebraicClass]:
     """Algebraic classes of the up accelerometer's offset and scale factor on a nominal motion
     (the study's model: fitted trajectory, exact sensor outputs, RK4; no filter needed)."""
-    traj = oc.motion_trajectory(name, float(DURATION_S))
+    traj = ms.motion_trajectory(name, float(DURATION_S))
     t = np.arange(1.0, DURATION_S + 1.0)
     lin = ost.nominal_linearisation(traj, t, np.ones(len(t), bool), PROFILE, LAYOUT_33)
     spec = cl.algebraic_spectrum(ob.window_matrix(lin))
