@@ -1,6 +1,7 @@
 """recordings: one replay run as a Rerun ``.rrd`` file, and the way back into numbers.
 
-Modules: :mod:`recordings.rrd` (the writer), :mod:`recordings.blueprint` (the default layout
+Modules: :mod:`recordings.rrd` (the writer; its time axes and series :mod:`recordings.series`,
+its tensor columns :mod:`recordings.tensors`), :mod:`recordings.blueprint` (the default layout
 embedded in each file), :mod:`recordings.reader` (entity paths back into pandas and numpy
 through ``rerun.chunk.RrdReader``), :mod:`recordings.report` (the run summary from a file alone).
 

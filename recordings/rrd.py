@@ -1,26 +1,18 @@
 """Write one :class:`fusion.result.RunResult` as a Rerun ``.rrd`` file (layout: :mod:`recordings`).
 
 Everything that has one value per filter step goes through ``send_columns`` (one call per
-entity), so a 3 h flight costs about a second. Tensors cannot go through
-``rr.Tensor.columns`` in rerun 0.41 (it treats the stack as one tensor, and a batch of
-``TensorData`` is refused), so :func:`tensor_column` builds the very same Arrow column that
-``rr.Tensor`` produces for one matrix, for all steps at once; per-step ``rec.log`` is the
-fallback and was 30 times slower here.
+entity, :mod:`recordings.series`), so a 3 h flight costs about a second; the covariance and
+correlation tensors too, a chunk of steps at a time (:mod:`recordings.tensors`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import json
-import math
 import uuid
-import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 from numpy.typing import NDArray
 
@@ -53,8 +45,6 @@ from recordings import (
     PLUS_3SIGMA,
     RADIAL,
     SIGMA_BAND,
-    TIMELINE,
-    UTC_TIMELINE,
     filter_path,
     innovation_path,
     mu_i_path,
@@ -62,12 +52,9 @@ from recordings import (
     nav_path,
 )
 from recordings import blueprint as bp
+from recordings.series import lines, send_series, time_columns, utc_clock
+from recordings.tensors import TENSOR_DTYPE, send_tensors
 
-TENSOR_DTYPE = np.float32  #: covariance and correlation: half the bytes of float64, ample to view
-#: The member of rerun's tensor-buffer union for each element type (as its serializer names them).
-UNION_MEMBERS = {np.float16: "F16", np.float32: "F32", np.float64: "F64"}
-TENSOR_CHUNK_STEPS = 512  #: steps per tensor chunk (~2 MB for 33 states), so none is huge
-DIM_NAMES = ("state", "state")
 #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
 NIS_CONFIDENCE = summary.CONFIDENCE
 HEADING_PERIOD_DEG = 360.0
@@ -76,7 +63,6 @@ HEADING_PERIOD_DEG = 360.0
 #: enough to move a step across the band
 NEES = f"{FILTER}/nees/value"
 NEES_BOUNDS = f"{FILTER}/nees/chi2_95"
-NANOSECONDS = 1_000_000_000
 
 FLIGHT_STATE_BEFORE = {"alignment_end": "alignment", "takeoff": "ground", "landing": "airborne"}
 FLIGHT_STATE_AFTER = {"alignment_end": "ground", "takeoff": "airborne", "landing": "ground"}
@@ -180,65 +166,6 @@ def log_run(rec: rr.RecordingStream, run: RunResult) -> None:
 # ---------------------------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------------------------
-
-
-#: UTC of ``flight_time`` 0 (ns since 1970) while a run whose start is known is written
-_UTC_START_NS: contextvars.ContextVar[int | None] = contextvars.ContextVar(
-    "utc_start_ns", default=None
-)
-
-
-def time_columns(t: NDArray) -> list[rr.TimeColumn]:
-    """``flight_time`` for seconds ``t``, rounded to the nanosecond, and ``utc`` (a timestamp
-    timeline) when the flight's UTC start is known (:func:`utc_clock`).
-
-    ``rr.TimeColumn`` truncates float arrays (``set_time`` rounds), which would shift
-    0.3 s to 0.299999999 s; rounding here keeps both paths and the reader in step.
-    """
-    ns = np.rint(np.asarray(t, dtype=float) * NANOSECONDS).astype(np.int64)
-    columns = [rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))]
-    start = _UTC_START_NS.get()
-    if start is not None:
-        columns.append(rr.TimeColumn(UTC_TIMELINE, timestamp=(ns + start).astype("datetime64[ns]")))
-    return columns
-
-
-@contextlib.contextmanager
-def utc_clock(properties: dict) -> Iterator[None]:
-    """While recording a run whose UTC start is known (``properties["utc_start_unix_s"]``, from
-    a ULog's GPS time or unix-second telemetry), every series also goes on the ``utc``
-    timeline."""
-    start = properties.get("utc_start_unix_s")
-    ok = isinstance(start, int | float) and math.isfinite(start)
-    token = _UTC_START_NS.set(round(start * NANOSECONDS) if ok else None)
-    try:
-        yield
-    finally:
-        _UTC_START_NS.reset(token)
-
-
-def send_series(
-    rec: rr.RecordingStream,
-    path: str,
-    t: NDArray,
-    values: NDArray,
-    style: rr.SeriesLines | rr.SeriesPoints,
-) -> None:
-    """Log ``values`` (S,) or (S, k) as k float64 series on one entity, styled by ``style``."""
-    values = np.asarray(values, dtype=np.float64)
-    rec.log(path, style, static=True)
-    columns = rr.Scalars.columns(scalars=values.reshape(-1))
-    if values.ndim == 2:
-        columns = columns.partition(lengths=np.full(len(t), values.shape[1]))
-    rec.send_columns(path, indexes=time_columns(t), columns=columns)
-
-
-def lines(
-    names: Sequence[str], colors: Sequence[int], width: float | None = None
-) -> rr.SeriesLines:
-    """Static style of an entity's series (legend names and colours)."""
-    widths = None if width is None else [width] * len(names)
-    return rr.SeriesLines(names=list(names), colors=bp.rgba(colors), widths=widths)
 
 
 def to_json(value: object, indent: int | None = 2) -> str:
@@ -438,99 +365,6 @@ def log_covariance(
         rec.log(bp.CORRELATION_LEGEND, legend, static=True)
     send_tensors(rec, COVARIANCE, t, covariance, lambda p: p.astype(TENSOR_DTYPE))
     send_tensors(rec, CORRELATION, t, covariance, lambda p: correlation(p).astype(TENSOR_DTYPE))
-
-
-class ArrowBatch:
-    """A ready Arrow array seen as a component batch (the ``ComponentBatchLike`` protocol)."""
-
-    def __init__(self, array: pa.Array) -> None:
-        self.array = array
-
-    def as_arrow_array(self) -> pa.Array:
-        return self.array
-
-
-def _fixed_lists(values: pa.Array, width: int, list_type: pa.DataType) -> pa.Array:
-    """``values`` cut into lists of ``width`` items, typed as ``list_type``."""
-    offsets = pa.array(np.arange(len(values) // width + 1, dtype=np.int32) * width)
-    return pa.ListArray.from_arrays(offsets, values, type=list_type)
-
-
-def _union_index(union: pa.DenseUnionType, member: str) -> int:
-    return [union.field(i).name for i in range(union.num_fields)].index(member)
-
-
-def _dense_union(union: pa.DenseUnionType, member: str, child: pa.Array) -> pa.Array:
-    """A dense union whose every value is the next item of ``child`` under ``member``."""
-    index = _union_index(union, member)
-    children = [pa.nulls(0, type=union.field(i).type) for i in range(union.num_fields)]
-    children[index] = child
-    type_ids = pa.array(np.full(len(child), union.type_codes[index], np.int8))
-    value_offsets = pa.array(np.arange(len(child), dtype=np.int32))
-    return pa.Array.from_buffers(
-        type=union,
-        length=len(child),
-        buffers=[None, type_ids.buffers()[1], value_offsets.buffers()[1]],
-        children=children,
-    )
-
-
-def tensor_column(stack: NDArray, dim_names: Sequence[str]) -> rr.ComponentColumn:
-    """One ``Tensor:data`` cell per matrix of ``stack`` (S, ...), built for all S at once.
-
-    The Arrow type and the descriptor are taken from what ``rr.Tensor`` makes of the first
-    matrix, so the cells are exactly those per-step ``rec.log(path, rr.Tensor(m))`` writes
-    (a test compares the two).
-    """
-    reference = rr.Tensor(stack[0], dim_names=dim_names).as_component_batches()[0]
-    cell = reference.as_arrow_array().type
-    count, shape = stack.shape[0], stack.shape[1:]
-    shapes = pa.array(np.tile(np.asarray(shape, np.uint64), count))
-    names = pa.array(list(dim_names) * count, pa.string())
-    union = cell.field("buffer").type
-    member = UNION_MEMBERS[stack.dtype.type]
-    member_type = union.field(_union_index(union, member)).type
-    values = _fixed_lists(pa.array(stack.reshape(-1)), math.prod(shape), member_type)
-    cells = pa.StructArray.from_arrays(
-        [
-            _fixed_lists(shapes, len(shape), cell.field("shape").type),
-            _fixed_lists(names, len(dim_names), cell.field("names").type),
-            _dense_union(union, member, values),
-        ],
-        fields=list(cell),
-    )
-    return rr.ComponentColumn(reference.component_descriptor(), ArrowBatch(cells))
-
-
-def send_tensors(
-    rec: rr.RecordingStream,
-    path: str,
-    t: NDArray,
-    stack: NDArray,
-    convert: Callable[[NDArray], NDArray] = lambda part: part,
-) -> None:
-    """One ``rr.Tensor`` per step, in slices of :data:`TENSOR_CHUNK_STEPS`; ``convert`` makes
-    each slice of ``stack`` what is logged, so that a long flight's whole history is never
-    converted at once."""
-    for start in range(0, len(t), TENSOR_CHUNK_STEPS):
-        part = slice(start, start + TENSOR_CHUNK_STEPS)
-        values = convert(stack[part])
-        try:
-            column = tensor_column(values, DIM_NAMES)
-        except (pa.ArrowException, ValueError, KeyError) as exc:
-            # A rerun release that changes the tensor layout: same data by the slow path.
-            warnings.warn(f"{path}: tensors logged step by step ({exc})", stacklevel=2)
-            log_tensors_per_step(rec, path, t[part], values)
-            continue
-        rec.send_columns(path, indexes=time_columns(t[part]), columns=[column])
-
-
-def log_tensors_per_step(rec: rr.RecordingStream, path: str, t: NDArray, stack: NDArray) -> None:
-    """The reference path: ``rec.log`` each matrix at its own time."""
-    for ti, matrix in zip(t, stack, strict=True):
-        rec.set_time(TIMELINE, duration=np.timedelta64(round(ti * NANOSECONDS), "ns"))
-        rec.log(path, rr.Tensor(matrix, dim_names=DIM_NAMES))
-    rec.reset_time()
 
 
 def nis_bounds(m: int) -> tuple[float, float]:

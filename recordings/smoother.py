@@ -14,6 +14,7 @@ from fusion.smoother import Smoothed, as_result
 from fusion.states import BLOCKS
 from recordings import BAND, ERROR, NAV_QUANTITIES, PLUS_3SIGMA, SIGMA_BAND, TIMELINE, rrd
 from recordings import blueprint as bp
+from recordings.series import lines, send_series, utc_clock
 
 SMOOTHER = "smoother"
 
@@ -29,11 +30,11 @@ def log_smoother(rec, result: RunResult, sm: Smoothed) -> None:
     smr = as_result(result, sm)
     values = rrd.nav_values(smr.estimate)
     err, sig = rrd.nav_errors(smr), rrd.nav_sigmas(smr)
-    band_style = rrd.lines(BAND, bp.BAND_COLORS)
+    band_style = lines(BAND, bp.BAND_COLORS)
     for q in NAV_QUANTITIES:
-        rrd.send_series(rec, f"{SMOOTHER}/nav/{q.name}", sm.t, values[q.name], bp.estimate_line())
+        send_series(rec, f"{SMOOTHER}/nav/{q.name}", sm.t, values[q.name], bp.estimate_line())
         band = SIGMA_BAND * sig[q.name]
-        rrd.send_series(
+        send_series(
             rec,
             f"{SMOOTHER}/nav_error/{q.name}",
             sm.t,
@@ -41,25 +42,25 @@ def log_smoother(rec, result: RunResult, sm: Smoothed) -> None:
             band_style,
         )
     radial = np.stack([err["radial"], SIGMA_BAND * sig["radial"]], axis=1)
-    rrd.send_series(
+    send_series(
         rec,
         f"{SMOOTHER}/nav_error/radial",
         sm.t,
         radial,
-        rrd.lines((ERROR, PLUS_3SIGMA), bp.BAND_COLORS[:2]),
+        lines((ERROR, PLUS_3SIGMA), bp.BAND_COLORS[:2]),
     )
     both = np.stack([result.errors()["radial"], err["radial"]], axis=1)
-    rrd.send_series(
+    send_series(
         rec,
         f"{SMOOTHER}/radial_vs_filter",
         sm.t,
         both,
-        rrd.lines(("filter", "smoother"), bp.BAND_COLORS[:2]),
+        lines(("filter", "smoother"), bp.BAND_COLORS[:2]),
     )
     for kind, vals in (("estimate", smr.filt.estimate), ("sigma", smr.filt.sigma)):
         for block in sm.layout.blocks:
             style = bp.component_lines(BLOCKS[block].components)
-            rrd.send_series(
+            send_series(
                 rec,
                 f"{SMOOTHER}/{kind}/{block}",
                 sm.t,
@@ -100,7 +101,7 @@ def write_recording(result: RunResult, sm: Smoothed, path, force: bool = True):
         collapse_panels=False,
     )
     rec = rrd.new_stream(rrd.APPLICATION_ID, rrd.derived_recording_id(result))
-    with atomic_output(path, force=force) as tmp, rrd.utc_clock(result.properties):
+    with atomic_output(path, force=force) as tmp, utc_clock(result.properties):
         try:
             rec.save(tmp, default_blueprint=blueprint)
             rrd.log_run(rec, result)

@@ -19,7 +19,8 @@ from ingest.motion_study import NOTIONS, MotionStudy, class_table, legend
 from ingest.motions import MOTIONS
 from recordings import TIMELINE
 from recordings import blueprint as bp
-from recordings.rrd import lines, new_stream, send_series
+from recordings.rrd import new_stream
+from recordings.series import lines, send_series
 
 
 def write_study(

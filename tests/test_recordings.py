@@ -20,7 +20,7 @@ from fusion import earth, summary
 from fusion.filter import MEASUREMENTS as FILTER_MEASUREMENTS
 from fusion.result import Event, FilterSeries, NavSeries, RunResult, nav_error
 from fusion.states import BLOCKS, LAYOUT_15, LAYOUT_33, Layout
-from recordings import export, report, rrd
+from recordings import export, report, rrd, series, tensors
 from recordings.reader import Recording, load_tensor
 from replay import cli, commands
 
@@ -293,9 +293,11 @@ def test_tensor_column_is_what_per_step_logging_writes(tmp_path):
     path = tmp_path / "tensors.rrd"
     rec.save(path)
     rec.send_columns(
-        "fast", indexes=rrd.time_columns(t), columns=[rrd.tensor_column(stack, rrd.DIM_NAMES)]
+        "fast",
+        indexes=series.time_columns(t),
+        columns=[tensors.tensor_column(stack, tensors.DIM_NAMES)],
     )
-    rrd.log_tensors_per_step(rec, "slow", t, stack)
+    tensors.log_tensors_per_step(rec, "slow", t, stack)
     rec.flush()
     rec.disconnect()
     back = Recording(path)

@@ -1,0 +1,79 @@
+"""The time axes of a recording and the scalar series every writer logs on them
+(:mod:`recordings.rrd`, :mod:`recordings.smoother`, :mod:`recordings.studies`,
+:mod:`recordings.tensors`): ``flight_time`` and, when the flight's UTC start is known, ``utc``;
+a series is one ``send_columns`` call per entity with a static style."""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import math
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+import rerun as rr
+from numpy.typing import NDArray
+
+from recordings import TIMELINE, UTC_TIMELINE
+from recordings import blueprint as bp
+
+NANOSECONDS = 1_000_000_000
+
+
+#: UTC of ``flight_time`` 0 (ns since 1970) while a run whose start is known is written
+_UTC_START_NS: contextvars.ContextVar[int | None] = contextvars.ContextVar(
+    "utc_start_ns", default=None
+)
+
+
+def time_columns(t: NDArray) -> list[rr.TimeColumn]:
+    """``flight_time`` for seconds ``t``, rounded to the nanosecond, and ``utc`` (a timestamp
+    timeline) when the flight's UTC start is known (:func:`utc_clock`).
+
+    ``rr.TimeColumn`` truncates float arrays (``set_time`` rounds), which would shift
+    0.3 s to 0.299999999 s; rounding here keeps both paths and the reader in step.
+    """
+    ns = np.rint(np.asarray(t, dtype=float) * NANOSECONDS).astype(np.int64)
+    columns = [rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))]
+    start = _UTC_START_NS.get()
+    if start is not None:
+        columns.append(rr.TimeColumn(UTC_TIMELINE, timestamp=(ns + start).astype("datetime64[ns]")))
+    return columns
+
+
+@contextlib.contextmanager
+def utc_clock(properties: dict) -> Iterator[None]:
+    """While recording a run whose UTC start is known (``properties["utc_start_unix_s"]``, from
+    a ULog's GPS time or unix-second telemetry), every series also goes on the ``utc``
+    timeline."""
+    start = properties.get("utc_start_unix_s")
+    ok = isinstance(start, int | float) and math.isfinite(start)
+    token = _UTC_START_NS.set(round(start * NANOSECONDS) if ok else None)
+    try:
+        yield
+    finally:
+        _UTC_START_NS.reset(token)
+
+
+def send_series(
+    rec: rr.RecordingStream,
+    path: str,
+    t: NDArray,
+    values: NDArray,
+    style: rr.SeriesLines | rr.SeriesPoints,
+) -> None:
+    """Log ``values`` (S,) or (S, k) as k float64 series on one entity, styled by ``style``."""
+    values = np.asarray(values, dtype=np.float64)
+    rec.log(path, style, static=True)
+    columns = rr.Scalars.columns(scalars=values.reshape(-1))
+    if values.ndim == 2:
+        columns = columns.partition(lengths=np.full(len(t), values.shape[1]))
+    rec.send_columns(path, indexes=time_columns(t), columns=columns)
+
+
+def lines(
+    names: Sequence[str], colors: Sequence[int], width: float | None = None
+) -> rr.SeriesLines:
+    """Static style of an entity's series (legend names and colours)."""
+    widths = None if width is None else [width] * len(names)
+    return rr.SeriesLines(names=list(names), colors=bp.rgba(colors), widths=widths)
