@@ -274,3 +274,51 @@ def sensitivity_conditions(
         label = f"flight_{start:.0f}s"
         out.append(eb.free_inertial_response(traj, start, duration_s, profile, label))
     return out
+
+
+@dataclass
+class Requirements:
+    """The sensor accuracy a mission needs (method section 8) and its forward check.
+
+    sigma : the largest allowed 1-sigma of each error kind (SI; the kinds of
+    :data:`fusion.error_budget.ERROR_KINDS`); peaks : each kind's largest per-unit radial error
+    over the motions; worst : the motion where it was largest; checks : the free-inertial SINS
+    runs with errors drawn at ``sigma``.
+    """
+
+    sigma: dict[str, float]
+    peaks: dict[str, float]
+    worst: dict[str, str]
+    checks: list[eb.Verification]
+
+
+def requirements(
+    names: list[str],
+    duration_s: float,
+    profile: Profile,
+    bound_m: float,
+    runs: int,
+    seed: int,
+    stages,
+) -> Requirements:
+    """Allocate ``bound_m`` of horizontal error over ``duration_s`` to the error kinds, from the
+    linear responses on the motions ``names``, then check it with SINS runs (``stages``: a
+    :class:`foundation.progress.Stages` for the two stages' progress)."""
+    peaks: dict[str, float] = dict.fromkeys(eb.ERROR_KINDS, 0.0)
+    worst: dict[str, str] = {}
+    trajs = {}
+    with stages.stage("linear propagation", len(names)) as advance:
+        for name in names:
+            trajs[name] = motion_trajectory(name, duration_s)
+            resp = eb.free_inertial_response(trajs[name], 0.0, duration_s, profile, name)
+            for kind, peak in eb.kind_peaks(resp.names, resp.per_unit).items():
+                if peak > peaks[kind]:
+                    peaks[kind], worst[kind] = peak, name
+            advance()
+    sigma = eb.allocate(peaks, bound_m)
+    with stages.stage("SINS verification", len(names)) as advance:
+        checks = []
+        for name in names:
+            checks.append(eb.verify(trajs[name], duration_s, sigma, runs, seed, name))
+            advance()
+    return Requirements(sigma, peaks, worst, checks)

@@ -50,7 +50,7 @@ from ingest.motion_study import (
     MotionStudy,
     class_table,
     legend,
-    motion_trajectory,
+    requirements,
     sensitivity_conditions,
     study,
 )
@@ -361,24 +361,9 @@ def cmd_requirements(args) -> int:
     out = output_path(args.output, Path(args.output))
     refuse_existing(out, args.force)
     t0 = time.perf_counter()
-    peaks: dict[str, float] = {k: 0.0 for k in eb.ERROR_KINDS}
-    worst: dict[str, str] = {}
-    trajs = {}
     with Stages(quiet=args.quiet) as stages:
-        with stages.stage("linear propagation", len(names)) as advance:
-            for name in names:
-                trajs[name] = motion_trajectory(name, duration)
-                resp = eb.free_inertial_response(trajs[name], 0.0, duration, profile, name)
-                for kind, peak in eb.kind_peaks(resp.names, resp.per_unit).items():
-                    if peak > peaks[kind]:
-                        peaks[kind], worst[kind] = peak, name
-                advance()
-        sig = eb.allocate(peaks, bound)
-        with stages.stage("SINS verification", len(names)) as advance:
-            checks = []
-            for name in names:
-                checks.append(eb.verify(trajs[name], duration, sig, args.runs, args.seed, name))
-                advance()
+        req = requirements(names, duration, profile, bound, args.runs, args.seed, stages)
+    sig, worst, checks = req.sigma, req.worst, req.checks
     total = time.perf_counter() - t0
     prof_sig = profile.sigmas()
     rows = []

@@ -215,7 +215,7 @@ def _work_of(command: str) -> list[tuple[object, str]]:
         "sweep": [(experiments, "run_sweep")],
         "observability": [(observability_cmd, "study")],
         "sensitivity": [(observability_cmd, "sensitivity_conditions")],
-        "requirements": [(observability_cmd, "motion_trajectory")],
+        "requirements": [(observability_cmd, "requirements")],
     }[command]
 
 
