@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -103,40 +104,90 @@ def _rms(x: NDArray) -> NDArray:
     return np.sqrt(np.mean(np.square(x), axis=0))
 
 
+@dataclass
+class MotionGrid:
+    """The seed-independent part of the synthesis: the truth at ``rate_hz`` and the ideal
+    (error-free) increments of each step, ``dtheta`` and ``dvel`` (K, 3)."""
+
+    truth: TruthStream
+    dtheta: NDArray
+    dvel: NDArray
+
+
+def _epochs(traj: Trajectory, rate_hz: float) -> NDArray:
+    t0, t1 = traj.span
+    steps = int(np.floor((t1 - t0) * rate_hz + 1e-6))
+    return t0 + np.arange(steps + 1) / rate_hz
+
+
+def _blocks(steps: int) -> list[slice]:
+    return [
+        slice(b * BLOCK_STEPS, min((b + 1) * BLOCK_STEPS, steps))
+        for b in range(-(-steps // BLOCK_STEPS))
+    ]
+
+
+def _empty_truth(t: NDArray) -> TruthStream:
+    n = len(t)
+    lat, lon, h = (np.empty(n) for _ in range(3))
+    return TruthStream(t=t, lat=lat, lon=lon, h=h, v_n=np.empty((n, 3)), euler=np.empty((n, 3)))
+
+
+def _motion_block(traj: Trajectory, truth: TruthStream, sl: slice) -> tuple[NDArray, NDArray]:
+    """Fill the truth of the steps ``sl`` (the last block also the end); their ideal
+    increments."""
+    steps = len(truth.t) - 1
+    grid = truth.t[sl.start : sl.stop + 1]
+    nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
+    end = sl.stop if sl.stop < steps else steps + 1
+    truth.lat[sl.start : end], truth.lon[sl.start : end], truth.h[sl.start : end] = nav[:, :3].T
+    truth.v_n[sl.start : end], truth.euler[sl.start : end] = nav[:, 3:6], nav[:, 6:9]
+    return traj.increments(grid)
+
+
+def motion_grid(traj: Trajectory, rate_hz: float) -> MotionGrid:
+    """Truth and ideal increments at ``rate_hz``, the same blocks as :func:`synthesise`."""
+    truth = _empty_truth(_epochs(traj, rate_hz))
+    steps = len(truth.t) - 1
+    dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
+    for sl in _blocks(steps):
+        dtheta[sl], dvel[sl] = _motion_block(traj, truth, sl)
+    return MotionGrid(truth, dtheta, dvel)
+
+
 def synthesise(
     traj: Trajectory,
     profile: Profile,
     seed: int,
     rate_hz: float,
     stages: Stages | None = None,
+    motion: MotionGrid | None = None,
 ) -> tuple[TruthStream, ImuStream, dict[str, NDArray], np.random.Generator]:
-    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block."""
-    t0, t1 = traj.span
-    steps = int(np.floor((t1 - t0) * rate_hz + 1e-6))
-    t = t0 + np.arange(steps + 1) / rate_hz
+    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block.
+
+    ``motion`` (:func:`motion_grid` of ``traj`` at ``rate_hz``) gives the truth and the ideal
+    increments already computed: the same streams, the truth's arrays shared with it. Without
+    it each block's motion is computed, used and dropped (no more memory than the streams)."""
+    t = _epochs(traj, rate_hz) if motion is None else motion.truth.t
+    steps = len(t) - 1
     rng_errors, rng_noise, rng_gnss = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
     )
     errors = draw_errors(profile, rng_errors)
     sim = ImuSimulator(profile, errors, rng_noise)
-    lat, lon, h = (np.empty(steps + 1) for _ in range(3))
-    v_n, euler = np.empty((steps + 1, 3)), np.empty((steps + 1, 3))
-    dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
-    n_blocks = -(-steps // BLOCK_STEPS)
+    truth = _empty_truth(t) if motion is None else motion.truth
+    dtheta, dvel, dt = np.empty((steps, 3)), np.empty((steps, 3)), np.diff(t)
+    blocks = _blocks(steps)
     stages = stages or Stages(quiet=True)
-    with stages.stage("IMU synthesis", n_blocks) as advance:
-        for b in range(n_blocks):
-            sl = slice(b * BLOCK_STEPS, min((b + 1) * BLOCK_STEPS, steps))
-            grid = t[sl.start : sl.stop + 1]
-            nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
-            end = sl.stop if sl.stop < steps else steps + 1
-            lat[sl.start : end], lon[sl.start : end], h[sl.start : end] = nav[:, :3].T
-            v_n[sl.start : end], euler[sl.start : end] = nav[:, 3:6], nav[:, 6:9]
-            ideal_th, ideal_dv = traj.increments(grid)
-            dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, np.diff(grid))
+    with stages.stage("IMU synthesis", len(blocks)) as advance:
+        for sl in blocks:  # the noise is drawn block by block: the same blocks for every flight
+            if motion is None:
+                ideal_th, ideal_dv = _motion_block(traj, truth, sl)
+            else:
+                ideal_th, ideal_dv = motion.dtheta[sl], motion.dvel[sl]
+            dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, dt[sl])
             advance()
-    truth = TruthStream(t=t, lat=lat, lon=lon, h=h, v_n=v_n, euler=euler)
-    imu = ImuStream(t=t[1:], dt=np.diff(t), dtheta=dtheta, dvel=dvel)
+    imu = ImuStream(t=t[1:], dt=dt, dtheta=dtheta, dvel=dvel)
     return truth, imu, errors, rng_gnss
 
 
@@ -156,16 +207,40 @@ def build_streams(
     rate_hz: float = 100.0,
     settings: FitSettings = FitSettings(),
     stages: Stages | None = None,
+    reuse: bool = False,
 ) -> tuple[Streams, IngestReport]:
-    """Everything ingest computes, in memory."""
+    """Everything ingest computes, in memory.
+
+    ``reuse=True`` (the workers of compare and sweep, one task per seed) keeps the seed-free
+    part -- the reconstructed motion and :func:`motion_grid` -- of the last flight, fit
+    settings, envelope and rate this process ingested, and starts from it when they come
+    again: the same streams, bit for bit, without refitting and re-evaluating the flight for
+    every seed. The kept flight's truth arrays are shared by the streams of every seed (change
+    none in place, as for the runs of one task); it costs the flight's truth and ideal
+    increments in memory (~150 MB for 3 h at 100 Hz) until another flight replaces it."""
     # a column map's [noise] (e.g. ADS-B's metres of position noise) is the reconstruction's
     # prior (tel.noise), used where the data cannot tell
     report = IngestReport(duration_s=float(tel.t[-1] - tel.t[0]), samples_in=len(tel.t), steps=0)
     report.warnings.extend(tel.warnings)
     stages = stages or Stages(quiet=True)
+    envelope = profile.envelope or TRANSPORT
+    key = _motion_key(tel, settings, envelope, rate_hz) if reuse else None
+    kept = _recall(key)
     with stages.stage("reconstruction", 1):
-        traj = fit_motion(tel, settings, report, profile.envelope or TRANSPORT)
-    truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages)
+        if kept is None:
+            fit = IngestReport(duration_s=0.0, samples_in=0, steps=0)  # the fit's findings
+            traj = fit_motion(tel, settings, fit, envelope)
+        else:
+            traj, fit = kept.traj, kept.fit
+    report.warnings.extend(fit.warnings)
+    report.residual_rms, report.sensor_rms = dict(fit.residual_rms), dict(fit.sensor_rms)
+    report.reconstruction = fit.reconstruction
+    motion = None if kept is None else kept.grid
+    if key is not None and kept is None:
+        with stages.stage("truth and ideal increments", 1):
+            motion = motion_grid(traj, rate_hz)
+        _keep(key, _Motion(traj, fit, motion))
+    truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages, motion)
     with stages.stage("GNSS synthesis", 1):
         gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
     report.steps = len(imu.t)
@@ -193,6 +268,54 @@ def build_streams(
     )
     # exactly what the MCAP gives back, so a run on fresh streams equals one on a reused file
     return as_stored(streams), report
+
+
+@dataclass
+class _Motion:
+    """What ingest computes of a flight whatever the seed: the reconstructed motion, the
+    fit's findings (an :class:`IngestReport` holding only them) and the motion's grid."""
+
+    traj: Trajectory
+    fit: IngestReport
+    grid: MotionGrid
+
+
+#: the last flight ingested with ``reuse=True`` in this process: (its key, its motion)
+_kept: tuple[tuple, _Motion] | None = None
+
+
+def _motion_key(tel: Telemetry, settings: FitSettings, envelope: Envelope, rate_hz: float):
+    """Everything the seed-free part depends on: the file's SHA-256 and every array and value
+    of the telemetry the reconstruction reads (two segments of one file differ), the fit
+    settings, the envelope and the rate."""
+    h = hashlib.sha256()
+    for f in dataclasses.fields(tel):
+        if f.name in ("rows", "warnings"):  # provenance, not read by the reconstruction
+            continue
+        v = getattr(tel, f.name)
+        h.update(f.name.encode())
+        if isinstance(v, np.ndarray):
+            h.update(f"{v.dtype.str}{v.shape}".encode())
+            h.update(np.ascontiguousarray(v).tobytes())
+        else:
+            h.update(repr(v).encode())
+    return (h.hexdigest(), settings, envelope, float(rate_hz))
+
+
+def _recall(key: tuple | None) -> _Motion | None:
+    """The kept motion if its key is ``key``; any other is dropped (one flight held)."""
+    global _kept
+    if key is None:
+        return None
+    if _kept is not None and _kept[0] == key:
+        return _kept[1]
+    _kept = None
+    return None
+
+
+def _keep(key: tuple, motion: _Motion) -> None:
+    global _kept
+    _kept = (key, motion)
 
 
 def _utc_start(t0_in_file_s: float) -> dict:

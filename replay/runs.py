@@ -5,7 +5,9 @@ and GNSS errors; it is keyed by a digest of its configuration, seed, input file 
 profiles' contents, so the same run has the same key wherever and whenever it is computed.
 Runs on the same data (input, data profile, seed) are grouped into *tasks* of at most
 ``chunk`` runs: each task ingests once (``build_streams``) and filters its runs on the same
-streams (:func:`execute`, one row of figures per run, never raising).
+streams (:func:`execute`, one row of figures per run, never raising). A worker process keeps
+the seed-free part of the last flight it ingested (the fit, the truth and ideal increments),
+so its next seeds of that flight only draw their errors and noise.
 """
 
 from __future__ import annotations
@@ -126,7 +128,8 @@ def execute(task: Task, telemetry) -> list[dict]:
     task, telemetry = copy.deepcopy((task, telemetry))
     t0, c0 = time.perf_counter(), time.thread_time()
     try:
-        streams, _ = build_streams(telemetry, task.data_profile, seed=task.seed)
+        # a worker keeps the flight's seed-free motion for the next seed (bit-identical)
+        streams, _ = build_streams(telemetry, task.data_profile, seed=task.seed, reuse=True)
     except Exception as exc:  # the whole task fails: say why in every row
         return [failed_row(run, exc) for run, _ in task.runs]
     t_ingest, c_ingest = time.perf_counter() - t0, time.thread_time() - c0
