@@ -390,5 +390,7 @@ def test_attitude_quaternion_means_our_angles(psi, theta, gamma):
     c_nb = frames.T_NED2NHE @ c_ned_frd @ frames.T_XYZ2FRD
     np.testing.assert_allclose(c_nb, euler2mat([psi, theta, gamma]), atol=1e-12)
     back = euler_from_quaternion(q)
+    # heading and roll are angles on a circle: a roll of -pi comes back as +pi, the same attitude
     assert np.angle(np.exp(1j * (back[0] - psi))) == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(back[1:], [theta, gamma], atol=1e-8)
+    assert back[1] == pytest.approx(theta, abs=1e-8)
+    assert np.angle(np.exp(1j * (back[2] - gamma))) == pytest.approx(0.0, abs=1e-8)
