@@ -20,6 +20,21 @@ import numpy as np
 
 from foundation.errors import InputError
 
+#: result columns that describe a run's configuration -> the attribute of its ``RunConfig``
+CONFIG_COLUMNS = {
+    "label": "label",
+    "states": "states",
+    "tuning": "tuning",
+    "q_scale": "q_scale",
+    "r_scale": "r_scale",
+    "p0_scale": "p0_scale",
+    "imu": "imu",
+    "data_imu": "data_profile",
+    "open_loop": "open_loop",
+    "baro": "baro",
+    "smooth": "smooth",
+    "outage_s": "outage",
+}
 #: result columns of the first outage -> the attribute of :class:`fusion.summary.OutageFigures`
 OUTAGE_FIGURES = {
     "outage_start_s": "start_s",
@@ -35,17 +50,7 @@ COLUMNS = [
     "label",
     "seed",
     "status",
-    "states",
-    "tuning",
-    "q_scale",
-    "r_scale",
-    "p0_scale",
-    "imu",
-    "data_imu",
-    "open_loop",
-    "baro",
-    "smooth",
-    "outage_s",
+    *(column for column in CONFIG_COLUMNS if column != "label"),
     *OUTAGE_FIGURES,
     "rms_horizontal_m",
     "rms_up_m",

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.results import OUTAGE_FIGURES
+from replay.results import CONFIG_COLUMNS, OUTAGE_FIGURES
 
 
 @dataclass(frozen=True)
@@ -145,22 +145,10 @@ def execute(task: Task, telemetry) -> list[dict]:
 
 
 def config_columns(run: Run) -> dict:
+    """The columns of a result row that say which run it is (:data:`CONFIG_COLUMNS`)."""
     c = run.config
-    return {
-        "key": run.key,
-        "label": c.label,
-        "seed": run.seed,
-        "states": c.states,
-        "tuning": c.tuning,
-        "q_scale": c.q_scale,
-        "r_scale": c.r_scale,
-        "p0_scale": c.p0_scale,
-        "imu": c.imu,
-        "data_imu": c.data_profile,
-        "open_loop": c.open_loop,
-        "baro": c.baro,
-        "smooth": c.smooth,
-        "outage_s": c.outage,
+    return {"key": run.key, "seed": run.seed} | {
+        column: getattr(c, name) for column, name in CONFIG_COLUMNS.items()
     }
 
 

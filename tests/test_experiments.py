@@ -194,3 +194,24 @@ def test_two_sweeps_never_append_to_one_file(spec, tmp_path) -> None:
     with ResultLog(results).exclusive():
         with pytest.raises(InputError, match="another sweep"):
             sweep_runs.run_sweep(ex.read_spec(spec), results, backends.make_backend(1), quiet=True)
+
+
+def test_configuration_fields_are_declared_options_and_result_columns() -> None:
+    """A RunConfig field is an option of replay/options.py with the same default (where the
+    option has one), and the result rows carry every field that decides the numbers."""
+    from dataclasses import fields
+
+    from replay.options import OPTIONS
+    from replay.results import COLUMNS, CONFIG_COLUMNS, OUTAGE_FIGURES
+
+    config = runs.RunConfig()
+    for f in fields(runs.RunConfig):
+        assert f.name in OPTIONS, f.name
+        declared = OPTIONS[f.name].default
+        if declared is not None:
+            assert getattr(config, f.name) == declared, f.name
+    carried = set(CONFIG_COLUMNS.values()) | {"data_imu", "outage_start"}
+    assert {f.name for f in fields(runs.RunConfig)} <= carried | {"data_profile"}
+    assert set(CONFIG_COLUMNS) | set(OUTAGE_FIGURES) <= set(COLUMNS)
+    row = runs.config_columns(runs.Run(config, 7, "k"))
+    assert row["outage_s"] == config.outage and row["seed"] == 7 and row["key"] == "k"
