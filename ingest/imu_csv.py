@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
@@ -51,6 +51,9 @@ from ingest.rawlog import (
     listing,
     quaternion_from_euler,
 )
+
+if TYPE_CHECKING:  # pandas is imported where a file is parsed: ulog imports this module
+    import pandas as pd
 
 GYRO = ("gyro_x_radps", "gyro_y_radps", "gyro_z_radps")
 ACCEL = ("accel_x_mps2", "accel_y_mps2", "accel_z_mps2")
@@ -197,6 +200,8 @@ def read_imu_csv(path: str | Path) -> RawLog:
 
 def _numbers(path: Path, df: pd.DataFrame, column: str, lines: NDArray) -> NDArray:
     """A column as float, empty cells NaN; a cell that is not a number is an error."""
+    import pandas as pd
+
     s = df[column]
     if not pd.api.types.is_numeric_dtype(s) or pd.api.types.is_bool_dtype(s):
         text = s.astype(object).where(s.notna(), "").astype(str).str.strip()

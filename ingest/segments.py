@@ -41,10 +41,10 @@ import numpy as np
 from foundation.errors import InputError
 from fusion.result import Event, RunResult
 from fusion.streams import Streams
-from ingest.telemetry import Telemetry
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the reader (and pandas) only where the cache misses
     from fusion.profile import Profile
+    from ingest.telemetry import Telemetry
 
 #: s; the shortest segment worth a filter start (convergence alone takes minutes)
 MIN_SEGMENT_S = 60.0

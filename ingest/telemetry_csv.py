@@ -16,9 +16,9 @@ import csv
 import io
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
@@ -34,6 +34,12 @@ from ingest.column_map import (
     _suggest,
     shipped_maps,
 )
+
+# pandas is imported by the functions that parse a table, not here: the limits and messages of
+# this module are also read on paths that never parse a CSV (replay run on a cached MCAP, ULog
+# reading), where pandas alone would add most of a second of start-up
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Thresholds of the table's repairs and errors, and how much of a list a message shows.
 NAN_DROP_FRACTION = 0.01  # incomplete rows dropped with a warning up to this share, else error
@@ -72,6 +78,8 @@ def _fmt(x: float) -> str:
 
 def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
     """The table (all cells as pandas infers them), each row's file line, the delimiter."""
+    import pandas as pd
+
     empty_fix = (
         "Export the telemetry again: the reader needs a header row naming the columns "
         "(time_s, lat_deg, lon_deg, alt_m, ...) and one row per sample."
@@ -156,6 +164,8 @@ def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
 
 def _empty_cells(df: pd.DataFrame) -> pd.DataFrame:
     """True where a cell is missing: NaN, empty or only white space."""
+    import pandas as pd
+
     empty = df.isna()
     for c in df.columns:
         if not pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c]):
@@ -311,6 +321,8 @@ class _Reader:
 
     def to_numbers(self, used: list[str]) -> None:
         """Turn the read columns into float; a cell that is not a number is an error."""
+        import pandas as pd
+
         for canon in used:
             fname = self.file_col[canon]
             s = self.df[fname]
