@@ -1,17 +1,21 @@
-"""Benchmark: wall time and peak memory of every stage, on the bundled and a long-haul flight.
+"""Benchmark: wall time and peak memory of every stage, on the bundled and long-haul flights.
 
-    python benchmarks/bench_run.py                 # il96.csv and an 11 h flight, + `replay run`
+    python benchmarks/bench_run.py                 # il96.csv, 11 h and 24 h flights, `replay run`
     python benchmarks/bench_run.py --all           # also `replay observability` and `compare`
+    python benchmarks/bench_run.py --first-run     # also the first run of a fresh clone
     python benchmarks/bench_run.py --flight il96.csv          # one flight only
-    python benchmarks/bench_run.py --long-haul 11             # one generated flight only
+    python benchmarks/bench_run.py --long-haul 11             # generated flights only (repeatable)
     python benchmarks/bench_run.py --repeat 3      # medians of 3 runs of each (ranges shown)
 
 Each flight runs in a process of its own, so that its peak resident memory is its own: stages
-CSV read, interpolation, IMU synthesis, GNSS synthesis, MCAP write, strapdown + filter (33
+CSV read, reconstruction, IMU synthesis, GNSS synthesis, MCAP write, strapdown + filter (33
 states, a 2000 s outage), mu and mu_i at every filter step, recording. Then ``replay run
 il96.csv --outage 2000s`` as a user runs it (a fresh copy of the CSV, so the first run ingests
-and the second reuses the MCAP), timed from the outside with its start-up. The figures are
-checked against the targets of the speed issue. Outputs go to a temporary folder.
+and the second reuses the MCAP), timed from the outside with its start-up. ``--first-run``
+clones the repository into a temporary folder and times ``replay run`` there with its code on
+``PYTHONPATH``: no numba kernel of that clone is cached yet, so it is the first run after an
+install. The figures are checked against the targets of the speed issues (#16; observability
+#15). Outputs go to a temporary folder.
 """
 
 from __future__ import annotations
@@ -30,11 +34,23 @@ import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
-LONG_HAUL_H = 11.0
+LONG_HAUL_H = (11.0, 24.0)
+#: h; the generator's rest, take-off, climb and their mirror images at the end take this long
+MIN_LONG_HAUL_H = 2.0
 OUTAGE = "2000s"
-#: the speed issue's figures: replay run (s, GB), long-haul time over bundled time, long-haul GB,
-#: replay observability (s)
-TARGETS = {"run_s": 10.0, "run_gb": 1.5, "ratio": 4.0, "long_gb": 2.0, "observability_s": 60.0}
+#: the targets: replay run from the CSV and reusing the MCAP (s), its peak (GB); the longest
+#: flight's peak over the bundled one's, its filter seconds per flight-hour over the bundled
+#: one's; the first run of a fresh clone, compare --runs 20, replay observability (s)
+TARGETS = {
+    "run_s": 4.0,
+    "run_reused_s": 3.5,
+    "run_gb": 0.6,
+    "peak_ratio": 1.10,
+    "filter_per_hour_ratio": 1.10,
+    "first_run_s": 25.0,
+    "compare_s": 25.0,
+    "observability_s": 10.0,
+}
 
 
 def long_haul(hours: float, path: Path) -> Path:
@@ -45,6 +61,8 @@ def long_haul(hours: float, path: Path) -> Path:
 
     dense = 10  # samples per second of the integration grid
     total = hours * HOUR
+    if total < MIN_LONG_HAUL_H * HOUR:
+        raise SystemExit(f"a generated flight needs {MIN_LONG_HAUL_H} h at least (climb, descent)")
     t = np.arange(0.0, total + 1.0 / dense, 1.0 / dense)
     rest, ramp = 900.0, 600.0
     up = smoothstep((t - rest) / ramp) - smoothstep((t - (total - rest - ramp)) / ramp)
@@ -88,19 +106,19 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
     """Every stage on one flight, in this process: {stage: (s, peak MB so far)}, totals."""
     t_start = time.perf_counter()
     from foundation.progress import Stages
+    from foundation.units import parse_quantity
     from fusion import observability
     from fusion.filter import FilterConfig, default_outage, run_filter
     from fusion.profile import load_profile
     from ingest.pipeline import ingest
     from recordings.rrd import write
-    from replay.commands import parse_duration
 
     imports_s = time.perf_counter() - t_start
     with Stages(quiet=True) as stages:
         t0 = time.perf_counter()
         streams, _ = ingest(csv, tmp / "bench.mcap", stages=stages)
         profile = load_profile("navigation")
-        config = FilterConfig(outages=(default_outage(streams, parse_duration(OUTAGE)),))
+        config = FilterConfig(outages=(default_outage(streams, parse_quantity(OUTAGE, "time")),))
         with stages.stage("strapdown + filter"):
             result = run_filter(streams, profile, config)
         with stages.stage("mu, mu_i"):
@@ -140,10 +158,14 @@ def median_run(runs: list[dict]) -> dict:
     return out
 
 
-def in_child(args: list[str]) -> tuple[float, float, str]:
+def in_child(
+    args: list[str], cwd: Path = ROOT, env: dict | None = None
+) -> tuple[float, float, str]:
     """Run a command; its wall time (s), its own peak resident memory (MB) and its stdout."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=ROOT)
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=cwd, env=env
+    )
     out = proc.stdout.read().decode()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -191,17 +213,35 @@ def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> Non
     checks = []
     if "replay run (ingest)" in commands:
         wall, mb = commands["replay run (ingest)"]
-        checks += [("replay run, s", wall, "run_s"), ("replay run, GB", mb / 1024, "run_gb")]
-    if two:
+        reused = commands["replay run (MCAP reused)"][0]
         checks += [
-            ("long-haul / bundled time", totals[-1] / totals[0], "ratio"),
-            ("long-haul peak, GB", flights[-1]["peak_mb"] / 1024, "long_gb"),
+            ("replay run from the CSV, s", wall, "run_s"),
+            ("replay run, MCAP reused, s", reused, "run_reused_s"),
+            ("replay run, peak GB", mb / 1024, "run_gb"),
         ]
-    if "replay observability" in commands:
-        checks.append(("observability, s", commands["replay observability"][0], "observability_s"))
+    if two:
+        per_hour = [f["stages"]["strapdown + filter"][0] / f["hours"] for f in flights]
+        checks += [
+            (
+                "longest / bundled peak",
+                flights[-1]["peak_mb"] / flights[0]["peak_mb"],
+                "peak_ratio",
+            ),
+            (
+                "longest / bundled filter s per h",
+                per_hour[-1] / per_hour[0],
+                "filter_per_hour_ratio",
+            ),
+        ]
+    named = {
+        "replay run, first after install": "first_run_s",
+        "replay compare --runs 20": "compare_s",
+        "replay observability": "observability_s",
+    }
+    checks += [(f"{n}, s", commands[n][0], key) for n, key in named.items() if n in commands]
     for name, value, key in checks:
         verdict = "met" if value <= TARGETS[key] else "NOT MET"
-        print(f"target: {name:<28} {value:7.2f} <= {TARGETS[key]:5.1f}  {verdict}")
+        print(f"target: {name:<34} {value:7.2f} <= {TARGETS[key]:5.2f}  {verdict}")
 
 
 def main(argv: list[str]) -> None:
@@ -216,9 +256,9 @@ def main(argv: list[str]) -> None:
     if "--flight" in argv:
         specs = [[argv[argv.index("--flight") + 1]]]
     elif "--long-haul" in argv:
-        specs = [["--long-haul", argv[argv.index("--long-haul") + 1]]]
+        specs = [["--long-haul", argv[i + 1]] for i, a in enumerate(argv) if a == "--long-haul"]
     else:
-        specs = [[str(ROOT / "il96.csv")], ["--long-haul", str(LONG_HAUL_H)]]
+        specs = [[str(ROOT / "il96.csv")]] + [["--long-haul", str(h)] for h in LONG_HAUL_H]
     repeat = int(argv[argv.index("--repeat") + 1]) if "--repeat" in argv else 1
     # the flights take turns, so that a slow spell of the machine does not favour one
     runs = [[flight_in_child(spec) for spec in specs] for _ in range(repeat)]
@@ -238,12 +278,29 @@ def main(argv: list[str]) -> None:
             commands["replay run (ingest)"] = tuple(np.median(fresh, axis=0))
             commands["replay run (MCAP reused)"] = tuple(np.median(reused, axis=0))
             if "--all" in argv:
-                obs = Path(tmp) / "obs.csv"
-                commands["replay observability"] = cli("observability", "-o", str(obs))
-                commands["replay compare --runs 20"] = cli(
-                    Path(tmp), "compare", str(csv), "--outage", OUTAGE, "--runs", "20"
-                )
+                obs = ("observability", "-o", str(Path(tmp) / "obs.csv"), "--force")
+                compare = ("compare", str(csv), "--outage", OUTAGE, "--runs", "20", "--force")
+                for name, args in (("observability", obs), ("compare --runs 20", compare)):
+                    times = [cli(*args) for _ in range(repeat)]
+                    commands[f"replay {name}"] = tuple(np.median(times, axis=0))
+    if "--first-run" in argv:
+        commands["replay run, first after install"] = first_run()
     report(flights, commands)
+
+
+def first_run() -> tuple[float, float]:
+    """``replay run il96.csv --outage 2000s`` in a fresh clone of this repository: its code on
+    ``PYTHONPATH`` (the installed environment's packages otherwise), no numba kernel cached."""
+    with tempfile.TemporaryDirectory() as tmp:
+        clone = Path(tmp) / "replay"
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        env = dict(os.environ, PYTHONPATH=str(clone))
+        probe = [sys.executable, "-c", "import replay, sys; print(replay.__file__)"]
+        where = subprocess.run(probe, env=env, capture_output=True, text=True, check=True)
+        if not where.stdout.startswith(str(clone)):
+            raise SystemExit(f"the clone's code is not the one imported: {where.stdout.strip()}")
+        run = [sys.executable, "-m", "replay.cli", "run", "il96.csv", "--outage", OUTAGE]
+        return in_child(run, cwd=clone, env=env)[:2]
 
 
 if __name__ == "__main__":
