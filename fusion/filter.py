@@ -44,6 +44,11 @@ ALIGNED_VELOCITY_SIGMA = 0.01
 TUNINGS = {"theoretical": (1.0, 1.0), "recommended": (0.1, 10.0)}  # (Q factor, R factor)
 
 
+#: the fields of :class:`FilterConfig` that an option of the same name sets (the options are
+#: declared in ``replay/options.py``; ``smooth`` sets ``keep_transition``)
+OPTION_FIELDS = ("states", "tuning", "q_scale", "r_scale", "p0_scale", "open_loop", "baro")
+
+
 @dataclass(frozen=True)
 class FilterConfig:
     """How to run the filter.
@@ -85,13 +90,7 @@ class FilterConfig:
         arguments, a sweep's configuration): ``states``, ``tuning``, ``q_scale``, ``r_scale``,
         ``p0_scale``, ``open_loop``, ``baro`` and ``smooth`` (which keeps the transitions)."""
         return cls(
-            states=options.states,
-            tuning=options.tuning,
-            q_scale=options.q_scale,
-            r_scale=options.r_scale,
-            p0_scale=options.p0_scale,
-            open_loop=options.open_loop,
-            baro=options.baro,
+            **{name: getattr(options, name) for name in OPTION_FIELDS},
             keep_transition=options.smooth,
             outages=outages,
             seed=seed,

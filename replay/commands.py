@@ -17,7 +17,14 @@ from foundation.errors import InputError
 from foundation.progress import Stages, console, table
 from fusion import observability
 from fusion.alignment import stationary_end
-from fusion.filter import FilterConfig, default_outage, outage_problem, outage_span, run_filter
+from fusion.filter import (
+    OPTION_FIELDS,
+    FilterConfig,
+    default_outage,
+    outage_problem,
+    outage_span,
+    run_filter,
+)
 from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
 from fusion.streams import Streams
@@ -356,13 +363,7 @@ def _properties(streams: Streams, profile: Profile, config: FilterConfig) -> dic
             "variant": f"{config.states} states, {config.tuning} tuning"
             + (", open loop" if config.open_loop else "")
             + (", baro" if config.baro else ""),
-            "states": config.states,
-            "tuning": config.tuning,
-            "q_scale": config.q_scale,
-            "r_scale": config.r_scale,
-            "p0_scale": config.p0_scale,
-            "open_loop": config.open_loop,
-            "baro": config.baro,
+            **{name: getattr(config, name) for name in OPTION_FIELDS},
             "outages": [list(o) for o in config.outages],
         },
     }

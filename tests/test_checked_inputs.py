@@ -98,8 +98,18 @@ def test_bad_options_are_refused_before_any_work(tmp_path, capsys, argv, fragmen
 
 
 def test_options_declared_once_feed_every_command() -> None:
+    from dataclasses import fields
+
+    from fusion.filter import OPTION_FIELDS, FilterConfig
+
     for name in options.FILTER_OPTIONS:
         assert name in options.OPTIONS
+    # the filter's option fields are those options (smooth sets keep_transition), same defaults;
+    # the filter cannot import the command line's declarations, so this test holds them together
+    assert options.FILTER_OPTIONS == (*OPTION_FIELDS, "smooth")
+    defaults = {f.name: f.default for f in fields(FilterConfig)}
+    for name in OPTION_FIELDS:
+        assert defaults[name] == options.OPTIONS[name].default, name
     assert options.parse("q_scale", 0.5, "key 'q_scale'") == 0.5
     assert options.parse("outage", "30min", "key 'outage'") == 1800.0
 
