@@ -195,7 +195,8 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
     trace_pos, trace_vel = np.empty((max_blk, 3)), np.empty((max_blk, 3))
     trace_c = np.empty((max_blk, 3, 3))
     f_full, g_full = np.empty((n_full, n_full)), np.empty((n_full, 6))
-    f, g = np.empty((n, n)), np.empty((n, 6))
+    f, g_nav = np.empty((n, n)), np.empty((n_nav, 6))
+    c_out, d_pos = np.empty((3, 3)), np.empty(3)
     euler = np.empty(3)
     w_mean, f_mean = np.empty(3), np.empty(3)
     for s in range(s0, s1):
@@ -241,9 +242,10 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
         for i in range(n):
             for j in range(n):
                 f[i, j] = f_full[keep[i], keep[j]] * dt
+        for i in range(n_nav):  # G's only non-zero rows
             for j in range(6):
-                g[i, j] = g_full[keep[i], j]
-        gq = g[:n_nav] @ noise.qc @ g[:n_nav].T
+                g_nav[i, j] = g_full[keep[i], j]
+        gq = g_nav @ noise.qc @ g_nav.T
         phi = kalman.predict(x, p, f, gq, noise.q_states, dt, n_nav)
         for i in range(3):
             rec.w[s, i], rec.f[s, i] = w_mean[i], f_mean[i]
@@ -258,10 +260,9 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
         for i in range(n):
             rec.x[s, i] = x[i]
         # 5. output: feedback (closed loop) or the SINS minus the estimate (open loop)
-        c_out = np.empty((3, 3))
         # from the corrected angles (euler is still the SINS's): a new C_nb stays orthonormal
         euler2mat_into(euler[0] - x[att0], euler[1] - x[att0 + 1], euler[2] - x[att0 + 2], c_out)
-        d_pos = np.array([x[lat_i], x[lon_i], x[h_i]])
+        d_pos[0], d_pos[1], d_pos[2] = x[lat_i], x[lon_i], x[h_i]
         if open_loop:
             for i in range(3):
                 rec.est[s, i] = nav.pos[i] - d_pos[i]
