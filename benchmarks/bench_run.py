@@ -12,8 +12,8 @@ CSV read, reconstruction, IMU synthesis, GNSS synthesis, MCAP write, strapdown +
 states, a 2000 s outage), mu and mu_i at every filter step, recording. Then ``replay run
 il96.csv --outage 2000s`` as a user runs it (a fresh copy of the CSV, so the first run ingests
 and the second reuses the MCAP), timed from the outside with its start-up. ``--first-run``
-clones the repository into a temporary folder and times ``replay run`` there with its code on
-``PYTHONPATH``: no numba kernel of that clone is cached yet, so it is the first run after an
+clones the repository into a temporary folder, installs it into a fresh virtual environment
+and times ``replay run`` there: no numba kernel is cached yet, so it is the first run after an
 install. The figures are checked against the targets of the speed issues (#16; observability
 #15). Outputs go to a temporary folder.
 """
@@ -260,10 +260,12 @@ def main(argv: list[str]) -> None:
     else:
         specs = [[str(ROOT / "il96.csv")]] + [["--long-haul", str(h)] for h in LONG_HAUL_H]
     repeat = int(argv[argv.index("--repeat") + 1]) if "--repeat" in argv else 1
+    commands: dict[str, tuple[float, float]] = {}
+    if "--first-run" in argv:  # first: a fresh install that does not work shows at once
+        commands["replay run, first after install"] = first_run()
     # the flights take turns, so that a slow spell of the machine does not favour one
     runs = [[flight_in_child(spec) for spec in specs] for _ in range(repeat)]
     flights = [median_run([r[i] for r in runs]) for i in range(len(specs))]
-    commands: dict[str, tuple[float, float]] = {}
     if len(specs) > 1 or "--all" in argv:
         with tempfile.TemporaryDirectory() as tmp:
             csv = Path(tmp) / "il96.csv"
@@ -283,24 +285,22 @@ def main(argv: list[str]) -> None:
                 for name, args in (("observability", obs), ("compare --runs 20", compare)):
                     times = [cli(*args) for _ in range(repeat)]
                     commands[f"replay {name}"] = tuple(np.median(times, axis=0))
-    if "--first-run" in argv:
-        commands["replay run, first after install"] = first_run()
     report(flights, commands)
 
 
 def first_run() -> tuple[float, float]:
-    """``replay run il96.csv --outage 2000s`` in a fresh clone of this repository: its code on
-    ``PYTHONPATH`` (the installed environment's packages otherwise), no numba kernel cached."""
+    """``replay run il96.csv --outage 2000s`` as the first command after an install: a fresh
+    clone of this repository installed into a fresh virtual environment (pip's own cache makes
+    that quick; it is not timed), so no numba kernel is cached yet."""
     with tempfile.TemporaryDirectory() as tmp:
-        clone = Path(tmp) / "replay"
+        clone, venv = Path(tmp) / "replay", Path(tmp) / "venv"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-        env = dict(os.environ, PYTHONPATH=str(clone))
-        probe = [sys.executable, "-c", "import replay, sys; print(replay.__file__)"]
-        where = subprocess.run(probe, env=env, capture_output=True, text=True, check=True)
-        if not where.stdout.startswith(str(clone)):
-            raise SystemExit(f"the clone's code is not the one imported: {where.stdout.strip()}")
-        run = [sys.executable, "-m", "replay.cli", "run", "il96.csv", "--outage", OUTAGE]
-        return in_child(run, cwd=clone, env=env)[:2]
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        python = str(venv / "bin" / "python")
+        pip = [python, "-m", "pip", "install", "-q", "-e", str(clone)]
+        subprocess.run(pip, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        run = [python, "-m", "replay.cli", "run", "il96.csv", "--outage", OUTAGE]
+        return in_child(run, cwd=clone)[:2]
 
 
 if __name__ == "__main__":
