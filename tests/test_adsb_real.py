@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from fusion.filter import FilterConfig, run_filter
 from fusion.profile import load_profile
@@ -18,6 +19,7 @@ from replay.cli import main
 TRACK = Path(__file__).parent / "data" / "belevingsvlucht.csv"
 
 
+@pytest.mark.slow
 def test_real_adsb_track_runs_end_to_end(tmp_path, capsys) -> None:
     csv = tmp_path / TRACK.name
     shutil.copy(TRACK, csv)
@@ -29,6 +31,7 @@ def test_real_adsb_track_runs_end_to_end(tmp_path, capsys) -> None:
     assert "outage" in text and out.exists()
 
 
+@pytest.mark.slow
 def test_real_adsb_track_is_smoothed_and_the_filter_consistent() -> None:
     tel = read_telemetry(TRACK, "adsb")
     assert tel.noise["position"] == 10.0  # the map's [noise]: ADS-B is not recorder output

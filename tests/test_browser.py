@@ -50,10 +50,13 @@ from recordings import rrd
 from recordings.blueprint import ESTIMATE, GNSS, OUTAGE
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-pytestmark = pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="no Chromium on PATH (Debian: apt-get install chromium); the browser check needs it",
-)
+pytestmark = [
+    pytest.mark.skipif(
+        CHROMIUM is None,
+        reason="no Chromium on PATH (Debian: apt-get install chromium); the browser check needs it",
+    ),
+    pytest.mark.slow,  # a web viewer and a headless browser: half a minute
+]
 
 HOST = "127.0.0.1"
 VIEWPORT = (1600, 1000)  #: CSS pixels, scale 1

@@ -165,6 +165,7 @@ def short_flight(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("argv", "fragment"),
     [
@@ -204,6 +205,7 @@ def _run_ingest(source: Path, imu: str = "navigation", rebuild: bool = False):
         return load_segments(source, imu, 0, None, stages, rebuild=rebuild)
 
 
+@pytest.mark.slow
 def test_cache_reuses_only_unchanged_data(own_flight, tmp_path) -> None:
     parts, line = _run_ingest(own_flight)
     assert line.endswith("written")
@@ -216,6 +218,7 @@ def test_cache_reuses_only_unchanged_data(own_flight, tmp_path) -> None:
     assert line.endswith("written") and mcap.stat().st_mtime_ns != stamp
 
 
+@pytest.mark.slow
 def test_an_edited_profile_never_reuses_old_data(own_flight, tmp_path) -> None:
     """Once keyed by the profile's name: an edit was served the data of the old profile."""
     text = Path(load_profile("navigation").source).read_text()
@@ -238,6 +241,7 @@ def test_profile_given_as_a_path_with_folders(own_flight) -> None:
     assert "short-my-seed0.mcap" in line
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncate", "foreign"])
 def test_a_damaged_or_foreign_cache_is_rebuilt(own_flight, damage) -> None:
     _run_ingest(own_flight)

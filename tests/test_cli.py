@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 
 from replay.cli import main
 
 
+@pytest.mark.slow
 def test_ingest_writes_mcap_and_summary(synthetic_csv, tmp_path, capsys) -> None:
     out = tmp_path / "flight.mcap"
     assert main(["ingest", str(synthetic_csv), "-o", str(out), "--quiet"]) == 0
@@ -40,6 +42,7 @@ def test_unknown_profile_and_bad_duration(synthetic_csv, capsys) -> None:
     assert "duration" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_run_records_and_reports(synthetic_csv, tmp_path, capsys) -> None:
     out = tmp_path / "run.rrd"
     args = ["run", str(synthetic_csv), "--outage", "300s", "--outage-start", "1300", "-o", str(out)]

@@ -318,6 +318,7 @@ def agreement_table() -> dict[str, dict[str, float]]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(MOTIONS))
 def test_error_model_propagation_matches_sins(name: str) -> None:
     r = runs(name)
@@ -338,6 +339,7 @@ TRUTH_TOL_VELOCITY_MPS = 1e-3
 TRUTH_TOL_ATTITUDE_RAD = 1e-8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(MOTIONS))
 def test_reference_run_follows_the_motion(name: str) -> None:
     # the nominal SINS is the linearisation point and stands for the truth: it must stay on the
@@ -371,6 +373,7 @@ def _published_eq_5(lin: Linearisation, layout=L) -> tuple[NDArray, NDArray]:
     return f, g
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("matrix", [_published_eq_1, _published_eq_5], ids=["eq1", "eq5"])
 def test_comparison_rejects_the_published_signs(matrix: Callable) -> None:
     # the check has teeth: the two published signs the derivation corrects fail it by far
@@ -384,6 +387,7 @@ SPEED_TOL_MPS = 1e-9
 BANK_TOL_RAD = 3e-4
 
 
+@pytest.mark.slow
 def test_motions_are_the_methods_nine() -> None:
     assert [spec.number for spec in MOTIONS.values()] == list(range(1, 10))
     for name, spec in MOTIONS.items():

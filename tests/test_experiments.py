@@ -27,6 +27,7 @@ def _numbers(rows: list[dict]) -> dict:
     return {r["key"]: {k: v for k, v in r.items() if not k.startswith("time_")} for r in rows}
 
 
+@pytest.mark.slow
 def test_compare_twice_gives_identical_numbers(synthetic_csv, tmp_path) -> None:
     """Same command, once on two worker processes and once in this process."""
     outs = []
@@ -54,6 +55,7 @@ def test_compare_twice_gives_identical_numbers(synthetic_csv, tmp_path) -> None:
     assert "compare/ensemble/rms/33 states, theoretical" in cols
 
 
+@pytest.mark.slow
 def test_compare_extra_config_and_mismatched_data(synthetic_csv, tmp_path) -> None:
     extra = tmp_path / "extra.toml"
     extra.write_text('label = "33, Q x 3"\nq_scale = 3.0\n')
@@ -90,6 +92,7 @@ def spec(synthetic_csv, tmp_path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_sweep_same_numbers_locally_and_on_a_dask_cluster(spec, tmp_path) -> None:
     from distributed import LocalCluster
 
@@ -117,6 +120,7 @@ def test_sweep_same_numbers_locally_and_on_a_dask_cluster(spec, tmp_path) -> Non
     assert len(lines) == 4 and all(json.loads(x)["status"] == "ok" for x in lines)
 
 
+@pytest.mark.slow
 def test_sweep_resumes_without_redoing_finished_runs(spec, tmp_path) -> None:
     results = tmp_path / "r.jsonl"
     assert main(["sweep", str(spec), "-o", str(results), "--jobs", "1", "--quiet"]) == 0
@@ -137,6 +141,7 @@ def test_sweep_resumes_without_redoing_finished_runs(spec, tmp_path) -> None:
     assert (results.with_suffix(".csv")).exists()
 
 
+@pytest.mark.slow
 def test_failed_runs_are_recorded_and_retried(spec, tmp_path, monkeypatch) -> None:
     results = tmp_path / "f.jsonl"
     s = ex.read_spec(spec)

@@ -41,6 +41,7 @@ def test_gnss_throughout_beats_gnss_alone(telemetry) -> None:
     assert f.sigma[-1, i] < 0.8 * f.sigma[0, i]
 
 
+@pytest.mark.slow
 def test_navigation_nees_consistent_over_ten_seeds(telemetry) -> None:
     """Average NEES over 10 seeds inside the 95 % chi-square band for >= 90 % of the steps."""
     runs = [
@@ -55,6 +56,7 @@ def test_navigation_nees_consistent_over_ten_seeds(telemetry) -> None:
     assert inside.mean() >= 0.9, f"only {inside.mean():.0%} of steps inside [{lo:.1f}, {hi:.1f}]"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tuning", ["theoretical", "recommended"])
 def test_outage_error_within_three_sigma_33_states(telemetry, tuning: str) -> None:
     s = streams_for(telemetry, 2)
@@ -77,6 +79,7 @@ def test_outage_15_states_does_not_diverge(telemetry) -> None:
     assert np.isfinite(out["radial_end_m"]) and out["radial_max_m"] < 500.0
 
 
+@pytest.mark.slow
 def test_open_loop_runs_and_is_not_better_than_closed(telemetry) -> None:
     s = streams_for(telemetry, 3)
     closed = run_filter(s, PROFILE, FilterConfig())
@@ -101,6 +104,7 @@ def test_baro_aiding_bounds_the_vertical_channel_in_an_outage(telemetry) -> None
     assert abs(aided.filt.error[-1, i]) < 3 * aided.filt.sigma[-1, i] < PROFILE.baro_bias
 
 
+@pytest.mark.slow
 def test_antenna_lever_arm_is_applied(telemetry, tmp_path) -> None:
     """Data from an antenna 15 m ahead and 3 m above the IMU: the filter that knows the arm
     stays accurate and consistent; one that ignores it is visibly worse."""
@@ -140,6 +144,7 @@ def test_chi2_band_matches_published_quantiles(dof, runs, lo, hi):
     np.testing.assert_allclose(got, (lo, hi), atol=1e-3 * max(1.0, hi / 100))
 
 
+@pytest.mark.slow
 def test_heading_from_gyrocompassing_or_the_record_whichever_is_better(telemetry) -> None:
     from foundation.units import HOUR
     from fusion.filter import gyrocompass_bound, initialise

@@ -75,6 +75,7 @@ def _series(result) -> dict[str, np.ndarray]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_compiled_loop_matches_numpy_reference(streams, name):
     profile, config = VARIANTS[name]

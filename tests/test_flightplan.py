@@ -45,10 +45,12 @@ def _between(rec: dict[str, np.ndarray], t0: float, t1: float) -> np.ndarray:
     return (rec["time_s"] >= t0) & (rec["time_s"] <= t1)
 
 
+@pytest.mark.slow
 def test_regeneration_is_byte_identical():
     assert flightplan.csv_text().encode("ascii") == CSV.read_bytes()
 
 
+@pytest.mark.slow
 def test_command_line_writes_the_same_bytes(tmp_path, capsys):
     # in-process (``python -m ingest.flightplan -o PATH`` runs this same ``main``)
     out = tmp_path / "il96.csv"

@@ -55,6 +55,7 @@ def test_proper_rotations(t):
     assert not t.flags.writeable
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("fwd", "back", "t"), PAIRS, ids=IDS)
 @settings(max_examples=50)
 @given(v=vectors)

@@ -131,6 +131,7 @@ def mutated(draw, text: str) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+@pytest.mark.slow
 @FUZZ
 @given(data=st.data())
 def test_fuzz_telemetry_csv(tmp_path, base_csv, data):
@@ -220,6 +221,7 @@ def small_logs(tmp_path_factory):
     return (folder / "small.ulg").read_bytes(), csv.read_text()
 
 
+@pytest.mark.slow
 @settings(
     max_examples=60,
     deadline=None,
@@ -248,6 +250,7 @@ def test_fuzz_ulog_bytes(tmp_path, small_logs, data):
         expect_clear(log_to_streams, log)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(data=st.data())
 def test_fuzz_imu_csv(tmp_path, small_logs, data):
@@ -296,6 +299,7 @@ def test_property_poles_and_antimeridian_round_trip(tmp_path, df):
     assert np.all(np.abs(np.diff(np.unwrap(tel.lon))) < math.radians(1.0))
 
 
+@pytest.mark.slow
 @PROPERTY
 @given(data=st.data())
 def test_property_late_rows_are_sorted_into_place(tmp_path, data):
@@ -329,6 +333,7 @@ def test_property_late_rows_are_sorted_into_place(tmp_path, data):
     assert (lateness > 0) == any("sorted" in w for w in tel.warnings)
 
 
+@pytest.mark.slow
 @PROPERTY
 @given(gaps=st.lists(st.tuples(st.integers(5, 90), st.floats(0.5, 120.0)), min_size=1, max_size=4))
 def test_property_breaks_are_exactly_the_long_gaps(tmp_path, gaps):

@@ -172,6 +172,7 @@ def canonical() -> pd.DataFrame:
 # the two real-style files, end to end through `replay run` with an outage
 
 
+@pytest.mark.slow
 def test_recorder_export_end_to_end(tmp_path, canonical, capsys):
     rng = np.random.default_rng(7)
     path = tmp_path / "qar_export.csv"
@@ -190,6 +191,7 @@ def test_recorder_export_end_to_end(tmp_path, canonical, capsys):
     no_leftovers(tmp_path)
 
 
+@pytest.mark.slow
 def test_cached_mcap_follows_the_column_map(tmp_path, canonical, capsys):
     path = tmp_path / "qar.csv"
     recorder_export(canonical.iloc[:300], np.random.default_rng(3)).to_csv(path, index=False)
@@ -209,6 +211,7 @@ def test_cached_mcap_follows_the_column_map(tmp_path, canonical, capsys):
     assert run(second) != stamp  # another map: ingested again
 
 
+@pytest.mark.slow
 def test_adsb_track_end_to_end(tmp_path, capsys):
     rng = np.random.default_rng(11)
     traj = flight_trajectory(**FLIGHT)
@@ -247,6 +250,7 @@ def test_short_gap_is_bridged_with_a_warning(tmp_path):
 # starts, gaps, legs, ground
 
 
+@pytest.mark.slow
 def test_airborne_start_is_said(tmp_path, canonical, capsys):
     path = tmp_path / "cruise.csv"
     canonical[canonical.time_s >= 600.0].to_csv(path, index=False)
@@ -258,6 +262,7 @@ def test_airborne_start_is_said(tmp_path, canonical, capsys):
     assert len(warnings) == 1 and "no stationary alignment" in warnings[0]
 
 
+@pytest.mark.slow
 def test_long_gap_splits_into_segments(tmp_path, canonical, capsys):
     df = canonical.drop(index=range(800, 900)).reset_index(drop=True)  # 101 s without samples
     path = tmp_path / "gap.csv"
@@ -293,6 +298,7 @@ def legs_file(folder: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_two_legs_in_one_file(tmp_path, capsys):
     path = legs_file(tmp_path)
     out = tmp_path / "legs.rrd"
@@ -573,6 +579,7 @@ def test_outputs_are_never_the_input_and_kept_without_force(tmp_path, synthetic_
     assert taken.read_bytes() == b"mine" and not list(tmp_path.glob("two_legs-seg*"))
 
 
+@pytest.mark.slow
 def test_ingest_of_a_segmented_record_writes_the_named_file(tmp_path, capsys):
     """Once: -o track.mcap wrote track-seg1of2.mcap and track-seg2of2.mcap, and no track.mcap."""
     legs = legs_file(tmp_path)
@@ -615,6 +622,7 @@ def interrupted(folder: Path, source: Path, prefix: str) -> tuple[int, str]:
     return proc.returncode, err
 
 
+@pytest.mark.slow  # a real replay process, interrupted mid-run
 def test_ctrl_c_leaves_no_partial_output(tmp_path):
     source = legs_file(tmp_path)
     code, err = interrupted(tmp_path, source, ".two_legs.rrd.")  # the recording's temp file

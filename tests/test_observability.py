@@ -116,6 +116,7 @@ def test_closed_form_linear_combination():
 # --- along a run ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sliding_window_equals_the_window_matrix():
     """The batched sliding window (a node every step) at its last evaluation is the stacked M
     of the same steps."""
@@ -154,6 +155,7 @@ def test_fill_puts_the_measures_into_the_run():
     assert "observability_s" in result.timings  # its speed is the benchmark's business
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("window_s", "spacing_s"),
     [(ob.WINDOW_S, ob.NODE_SPACING_S), (200.0, 7.0)],
@@ -187,6 +189,7 @@ def _cell(study: ms.MotionStudy, name: str) -> ms.Cell:
     return study.cells[study.names.index(name)]
 
 
+@pytest.mark.slow
 def test_stationary_vertical_accelerometer_error_is_observable():
     study = stationary_study()
     c = _cell(study, "sensor/accel/y")
@@ -290,12 +293,14 @@ def _stationary_response(aligned: bool) -> eb.Response:
     return eb.free_inertial_response(traj, 0.0, SENS_S, PROFILE, "stat0", align_s=align)
 
 
+@pytest.mark.slow
 def test_sensitivity_shares_add_up():
     resp = _stationary_response(False)
     assert resp.shares.sum() == pytest.approx(100.0)
     assert len(resp.names) == 24
 
 
+@pytest.mark.slow
 def test_gyro_drift_dominates_only_on_an_aligned_stationary_unit():
     """The method's claim, as it comes out with the navigation profile over 2000 s: after a
     stationary alignment the north gyro drift dominates (the east drift is balanced by the

@@ -276,6 +276,7 @@ def _motion_classes(name: str) -> dict[str, cl.AlgebraicClass]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["stationary", "psi_rotation", "straight"])
 def test_constant_up_force_motions_leave_the_pair_in_combination(name: str):
     """The motions whose up specific force does not vary: at rest and on the heading stand it
@@ -289,6 +290,7 @@ def test_constant_up_force_motions_leave_the_pair_in_combination(name: str):
     assert bias.partners[0].name == "accel_scale/y" and scale.partners[0].name == "accel_bias/y"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
     ["theta_rotation", "gamma_rotation", "accelerated", "turn", "climb", "roll_manoeuvre"],

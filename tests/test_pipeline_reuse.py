@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from fusion.profile import load_profile
 from ingest import pipeline
@@ -28,6 +29,7 @@ def _assert_same(a, b, where: str = "streams") -> None:
         assert a == b, where
 
 
+@pytest.mark.slow
 def test_kept_motion_gives_the_streams_of_a_fresh_ingest(bundled_segment, monkeypatch) -> None:
     monkeypatch.setattr(pipeline, "BLOCK_STEPS", 7000)  # several blocks on a short flight
     monkeypatch.setattr(pipeline, "_kept", None)

@@ -275,6 +275,7 @@ def test_profile_that_is_a_folder(own, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rows", [1, 2, 3])
 def test_a_record_of_a_few_rows(flight, tmp_path, capsys, rows):
     """A 2-row CSV was accepted by ingest and crashed ``run``: both end the same way, with

@@ -362,6 +362,7 @@ def test_zero_g_parabola_keeps_its_plateau(parabola_csv) -> None:
 # recorder-clean data come through unchanged
 
 
+@pytest.mark.slow
 def test_bundled_flight_unchanged_and_nothing_masked() -> None:
     """il96.csv: nothing masked, nothing dropped, and the splines bit for bit those of the fit
     with the fixed recorder settings (what ingest did before the stage)."""
@@ -418,6 +419,7 @@ def test_real_adsb_track_inside_the_envelope() -> None:
     check_adsb(read_telemetry(TRACK, "adsb"))
 
 
+@pytest.mark.slow
 def test_real_adsb_track_with_a_contradicting_track_channel(tmp_path) -> None:
     """The issue's third case: the recorded track 100 deg from the direction the positions
     move over the middle 60 % of the flight. The track is dropped with a warning; the velocity
@@ -437,6 +439,7 @@ def test_real_adsb_track_with_a_contradicting_track_channel(tmp_path) -> None:
     assert rec.verdict == "inside", rec.verdict
 
 
+@pytest.mark.slow
 def test_real_adsb_track_in_canonical_columns_without_noise_hint(tmp_path) -> None:
     tel = read_telemetry(canonical_adsb(tmp_path / "canonical.csv"))
     assert tel.noise == {}
@@ -514,6 +517,7 @@ def test_a_file_of_several_aircraft_is_refused_or_filtered(tmp_path) -> None:
 # the smoothness the likelihood chooses against the best one in hindsight
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period_s, sigma", [(60.0, 3.0), (20.0, 3.0), (100.0, 10.0)])
 def test_restricted_likelihood_chooses_a_near_best_cutoff(period_s, sigma) -> None:
     """A smooth signal with white noise of known sigma: the REML cut-off's error against the

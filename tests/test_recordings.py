@@ -587,6 +587,7 @@ def exported(written, tmp_path_factory) -> tuple[RunResult, pd.DataFrame, Path]:
     return run, pd.read_parquet(out), out
 
 
+@pytest.mark.slow
 def test_export_holds_every_series_in_si_units(exported):
     run, table, _ = exported
     steps = table.loc[run.t]  # every filter step is a row (events may add rows)
@@ -651,6 +652,7 @@ def test_export_names_the_smoother_as_the_filter_and_refuses_unknown_series():
         export.column_for("observability/table_of_something_new")
 
 
+@pytest.mark.slow
 def test_export_csv_is_the_same_table_and_outputs_are_kept(exported, written, tmp_path):
     _, table, parquet = exported
     _, path = written

@@ -131,6 +131,7 @@ def smoothed_runs(synthetic_csv):
     return out
 
 
+@pytest.mark.slow
 def test_smoother_outage_error_well_below_the_filter(smoothed_runs) -> None:
     reductions = []
     for res, sm in smoothed_runs:
@@ -146,6 +147,7 @@ def test_smoother_outage_error_well_below_the_filter(smoothed_runs) -> None:
     assert np.mean(reductions) > 0.8, reductions
 
 
+@pytest.mark.slow
 def test_smoothed_navigation_nees_consistent_over_seeds(smoothed_runs) -> None:
     """NEES of the smoothed navigation errors with the smoother's own covariance, averaged over
     the seeds: its mean inside the 95 % chi-square band of a seed average, and at least 75 % of
@@ -160,12 +162,14 @@ def test_smoothed_navigation_nees_consistent_over_seeds(smoothed_runs) -> None:
     assert inside.mean() >= 0.75, f"{inside.mean():.0%} inside [{lo:.1f}, {hi:.1f}]"
 
 
+@pytest.mark.slow
 def test_smoother_needs_the_transition_record(smoothed_runs) -> None:
     res, _ = smoothed_runs[0]
     with pytest.raises(ValueError, match="keep_transition"):
         smooth(as_result(res, smooth(res)))
 
 
+@pytest.mark.slow
 def test_run_smooth_records_the_smoother(synthetic_csv, tmp_path) -> None:
     from recordings.reader import load
     from replay.cli import main

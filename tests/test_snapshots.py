@@ -223,6 +223,7 @@ def mismatches(got: dict, want: dict) -> list[str]:
     return problems
 
 
+@pytest.mark.slow
 def test_recording_matches_the_snapshot(short_run) -> None:
     _, path, _ = short_run
     got = observe(path)

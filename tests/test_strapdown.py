@@ -44,6 +44,7 @@ def test_closure_synthetic_flight(synthetic_csv) -> None:
     assert hor.max() < 0.05 and vert.max() < 0.5 and att.max() < 0.01 * ARCSEC
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "where",
     [
@@ -66,6 +67,7 @@ def test_closure_across_the_antimeridian_and_near_the_pole(where, tmp_path) -> N
     assert hor.max() < 0.1 and vert.max() < 1.0 and att.max() < 0.05 * ARCSEC
 
 
+@pytest.mark.slow
 def test_closure_one_hour_of_the_bundled_flight(bundled_segment) -> None:
     """The issue's bar: within 1 m horizontally, 5 m vertically, 1 arcsec after one hour."""
     hor, vert, att = free_inertial(ideal_streams(bundled_segment(0, 3600)))

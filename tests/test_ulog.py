@@ -64,6 +64,7 @@ def horizontal_m(lat_a, lon_a, lat_b, lon_b, h) -> np.ndarray:
 # the writer itself
 
 
+@pytest.mark.slow
 def test_writer_output_parses_with_pyulog(logs):
     path, log = logs["old"]
     ulog = ULog(str(path))
@@ -106,6 +107,7 @@ def test_px4_projection_matches_the_writers_own():
 # reading
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ["old", "new"])
 def test_ulog_streams_match_the_flight(logs, layout):
     path, log = logs[layout]
@@ -141,6 +143,7 @@ def test_ulog_streams_match_the_flight(logs, layout):
     assert report.steps == len(streams.imu.t)
 
 
+@pytest.mark.slow
 def test_ulog_height_datum_and_baro(logs):
     path, log = logs["old"]
     streams, _ = read_imu_log(path, "ulog")
@@ -152,6 +155,7 @@ def test_ulog_height_datum_and_baro(logs):
     assert abs(np.mean(d[streams.gnss.t < 60])) < 0.2 and np.all(np.isfinite(d))
 
 
+@pytest.mark.slow
 def test_imu_csv_reads_like_the_ulog(logs):
     path, _ = logs["old"]
     a, _ = read_imu_log(path, "ulog")
@@ -176,6 +180,7 @@ def test_filter_on_the_ulog_follows_the_autopilot(logs):
     assert res.properties["alignment"]["alignment_s"] == 0.0  # starts airborne
 
 
+@pytest.mark.slow
 def test_replay_ingest_and_run_a_ulog(logs, tmp_path, capsys):
     path, _ = logs["old"]
     mcap, rrd = tmp_path / "log.mcap", tmp_path / "log.rrd"
@@ -243,6 +248,7 @@ def test_no_reference_at_rest_aligns(tmp_path):
     assert res.properties["alignment"]["alignment_s"] > 60.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("change", "fragment"),
     [
@@ -261,6 +267,7 @@ def test_sensor_mistakes(logs, change, fragment):
     assert fragment in error_of(log_to_streams, raw)
 
 
+@pytest.mark.slow
 def test_imu_csv_mistakes(tmp_path, logs):
     good = logs["csv"].read_text().splitlines()
     header = good[0].split(",")

@@ -219,6 +219,7 @@ def test_few_fixes(traj, tmp_path, capsys, window, code):
         assert "GNSS fix" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("share", [0.0005, 0.01, 0.1, 0.35, 0.6, 0.97])
 def test_truncated_log(traj, tmp_path, capsys, share):
     """Cut anywhere (in the definitions, mid-message, near the end): exit 0 or one paragraph."""
@@ -243,6 +244,7 @@ def damaged_copy(path: Path, seed: int, count: int) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_damaged_log(traj, tmp_path, capsys, seed):
     """Bytes overwritten at random: exit 0 or one paragraph."""
@@ -250,6 +252,7 @@ def test_damaged_log(traj, tmp_path, capsys, seed):
     replay(damaged_copy(tmp_path / "whole.ulg", seed, 100), tmp_path, capsys)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_damaged_values_are_dropped(traj, tmp_path, seed):
     """What a damaged log keeps is the intact log's to within the spike floors: no GNSS
@@ -356,6 +359,7 @@ def test_unix_time_csv_gives_the_utc_start(traj, tmp_path):
     assert run["utc_start"].startswith("2020-09-13T")  # unix 1.6e9 + 400 s
 
 
+@pytest.mark.slow
 def test_at_rest_with_drifting_gyros_takes_the_autopilots_heading(traj, tmp_path, capsys):
     """90 s at rest with gyros drifting 0.002 rad/s (400 deg/h): they cannot find north, so the
     heading is the autopilot's (levelling from the accelerometers), said in a warning."""
