@@ -272,14 +272,15 @@ def read_telemetry(
     euler = None
     if "attitude" in groups:
         psi, theta, gamma = (value(c) for c in ATTITUDE)
-        bad = np.abs(theta) > np.pi / 2 + ANGLE_EPS
-        if bad.any():
-            k, val, more, where = r.first_bad("pitch_deg", bad, lines, raw("pitch_deg"))
-            raise r.error(
-                f"the pitch {val} is outside [-90, 90] deg{more}.",
-                "Check the unit of the pitch column and that it is the pitch (nose up +).",
-                where=where,
-            )
+        r.refuse_outside(
+            "pitch_deg",
+            np.abs(theta) > np.pi / 2 + ANGLE_EPS,
+            lines,
+            raw("pitch_deg"),
+            "pitch",
+            "[-90, 90] deg",
+            "Check the unit of the pitch column and that it is the pitch (nose up +).",
+        )
         _check_heading_unit(r, t, lat, lon, h, v_n, raw("heading_deg"))
         euler = np.column_stack([wrap_2pi(psi), theta, wrap_pi(gamma)])
 

@@ -130,23 +130,25 @@ def _median_angle_diff(a: NDArray, b: NDArray) -> float:
 
 def _check_position(r: _Reader, lat, lon, h, lines: NDArray, raw) -> None:
     """Latitude, longitude and height within the ranges an aircraft can be in."""
-    bad = np.abs(lat) > np.pi / 2 + ANGLE_EPS
-    if bad.any():
-        k, val, more, where = r.first_bad("lat_deg", bad, lines, raw("lat_deg"))
-        raise r.error(
-            f"the latitude {val} is outside [-90, 90] deg{more}.",
-            "Check that the latitude and longitude columns are not swapped and that their "
-            "unit is right ([units] lat_deg in the column map).",
-            where=where,
-        )
-    bad = (lon < -np.pi - ANGLE_EPS) | (lon >= 2.0 * np.pi - ANGLE_EPS)
-    if bad.any():
-        k, val, more, where = r.first_bad("lon_deg", bad, lines, raw("lon_deg"))
-        raise r.error(
-            f"the longitude {val} is outside [-180, 360) deg{more}.",
-            "Check the longitude column and its unit ([units] lon_deg in the column map).",
-            where=where,
-        )
+    r.refuse_outside(
+        "lat_deg",
+        np.abs(lat) > np.pi / 2 + ANGLE_EPS,
+        lines,
+        raw("lat_deg"),
+        "latitude",
+        "[-90, 90] deg",
+        "Check that the latitude and longitude columns are not swapped and that their "
+        "unit is right ([units] lat_deg in the column map).",
+    )
+    r.refuse_outside(
+        "lon_deg",
+        (lon < -np.pi - ANGLE_EPS) | (lon >= 2.0 * np.pi - ANGLE_EPS),
+        lines,
+        raw("lon_deg"),
+        "longitude",
+        "[-180, 360) deg",
+        "Check the longitude column and its unit ([units] lon_deg in the column map).",
+    )
     bad = (h > MAX_HEIGHT_M) | (h < MIN_HEIGHT_M)
     if bad.any():
         k, val, more, where = r.first_bad("alt_m", bad, lines, raw("alt_m"))

@@ -532,6 +532,15 @@ class _Reader:
         value = f"{_fmt(raw[k])} {self.cmap.unit(canon)}"
         return k, value, more, f"line {lines[k]}, column '{self.file_col[canon]}'"
 
+    def refuse_outside(
+        self, canon: str, bad: NDArray, lines: NDArray, raw: NDArray, name: str, span: str, fix: str
+    ) -> None:
+        """Raise for the first row of column ``canon`` where ``bad`` holds: "the ``name``
+        <value as written> is outside ``span``" (``"latitude"``, ``"[-90, 90] deg"``)."""
+        if bad.any():
+            _, val, more, where = self.first_bad(canon, bad, lines, raw)
+            raise self.error(f"the {name} {val} is outside {span}{more}.", fix, where=where)
+
 
 def _is_number(s: str) -> bool:
     try:
