@@ -44,6 +44,12 @@ OUTAGE_FIGURES = {
     "radial_rms_m": "radial_rms_m",
     "sigma_end_m": "sigma_end_m",
 }
+#: result columns of the smoother in the first outage -> the key of
+#: :func:`fusion.smoother.outage_comparison`'s row
+SMOOTH_FIGURES = {
+    f"smooth_{figure}": f"smoother_{figure}"
+    for figure in ("radial_end_m", "radial_max_m", "radial_rms_m", "sigma_end_m", "sigma_max_m")
+}
 #: columns of the result files, in order (``time_*`` are wall-clock and not reproducible)
 COLUMNS = [
     "key",
@@ -57,11 +63,7 @@ COLUMNS = [
     "rms_velocity_horizontal_mps",
     "nees_mean",
     "nees_in_band",
-    "smooth_radial_end_m",
-    "smooth_radial_max_m",
-    "smooth_radial_rms_m",
-    "smooth_sigma_end_m",
-    "smooth_sigma_max_m",
+    *SMOOTH_FIGURES,
     "smooth_nees_mean",
     "error",
     "time_ingest_s",

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.results import CONFIG_COLUMNS, OUTAGE_FIGURES
+from replay.results import CONFIG_COLUMNS, OUTAGE_FIGURES, SMOOTH_FIGURES
 
 
 @dataclass(frozen=True)
@@ -206,13 +206,7 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
             "time_smooth_s": sm.seconds,
         }
         if cmp:
-            row |= {
-                "smooth_radial_end_m": cmp[0]["smoother_radial_end_m"],
-                "smooth_radial_max_m": cmp[0]["smoother_radial_max_m"],
-                "smooth_radial_rms_m": cmp[0]["smoother_radial_rms_m"],
-                "smooth_sigma_end_m": cmp[0]["smoother_sigma_end_m"],
-                "smooth_sigma_max_m": cmp[0]["smoother_sigma_max_m"],
-            }
+            row |= {column: cmp[0][key] for column, key in SMOOTH_FIGURES.items()}
     if curves:
         radial, sig_h = res.errors()["radial"], horizontal_sigma(res)
         row["_curves"] = {"t": res.t.copy(), "radial": radial, "sigma": sig_h}

@@ -220,3 +220,21 @@ def test_configuration_fields_are_declared_options_and_result_columns() -> None:
     assert set(CONFIG_COLUMNS) | set(OUTAGE_FIGURES) <= set(COLUMNS)
     row = runs.config_columns(runs.Run(config, 7, "k"))
     assert row["outage_s"] == config.outage and row["seed"] == 7 and row["key"] == "k"
+
+
+@pytest.mark.slow
+def test_compare_smooth_fills_the_smoother_columns(synthetic_csv, tmp_path) -> None:
+    """--smooth: every run's row carries the smoother's figures of the first outage, and the
+    smoother ends the outage closer to the truth than the filter."""
+    from replay.results import SMOOTH_FIGURES
+
+    out = tmp_path / "s.csv"
+    argv = ["compare", str(synthetic_csv), "--outage", "300s", "--runs", "1", "--jobs", "1"]
+    assert (
+        main(argv + ["--smooth", "-o", str(out), "--rrd", str(tmp_path / "s.rrd"), "--quiet"]) == 0
+    )
+    rows = _read_csv(out)
+    assert len(rows) == 4
+    for r in rows:
+        assert all(np.isfinite(float(r[c])) for c in [*SMOOTH_FIGURES, "smooth_nees_mean"])
+        assert float(r["smooth_radial_end_m"]) < float(r["radial_end_m"])
