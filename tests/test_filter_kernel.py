@@ -119,3 +119,21 @@ def test_every_compiled_model_piece_caches_by_the_model_sources():
     files = {p.resolve() for p in error_model.model_source_files()}
     for mod in modules:
         assert Path(mod.__file__).resolve() in files, mod.__name__
+
+
+@pytest.mark.parametrize("m", [1, 3, 6])
+def test_update_lu_solves_as_lapack(m):
+    """The update's own LU (partial pivoting) against numpy's solve, on innovation covariances
+    S = H P H^T + R and on a matrix that needs its rows interchanged."""
+    rng = np.random.default_rng(m)
+    a = rng.normal(size=(m, m))
+    cases = [a @ a.T + np.eye(m) * 1e-3]
+    if m > 1:  # a zero diagonal: no column's first pivot lies on it
+        cases.append(a - np.diag(a.diagonal()))
+    for s in cases:
+        b = rng.normal(size=(m, 4))
+        lu, piv = np.empty((m, m)), np.empty(m, dtype=np.int64)
+        kalman._lu_into(s, lu, piv)
+        x = b.copy()
+        kalman._lu_solve(lu, piv, x)
+        np.testing.assert_allclose(x, np.linalg.solve(s, b), rtol=1e-10, atol=1e-12)
