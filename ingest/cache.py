@@ -20,6 +20,7 @@ import os
 import re
 from pathlib import Path
 
+from foundation.input_files import read_bytes
 from fusion.streams import Streams
 from ingest.segments import split_streams
 
@@ -49,6 +50,23 @@ def code_digest() -> str:
     return h.hexdigest()
 
 
+def file_digest(path: Path, what: str) -> str:
+    """SHA-256 of an input file's bytes; a missing, unreadable or folder path is one paragraph
+    (:func:`foundation.input_files.read_bytes`)."""
+    return hashlib.sha256(read_bytes(path, what)).hexdigest()
+
+
+def columns_digest(columns: str | Path | None) -> str | None:
+    """SHA-256 of the column map's bytes (None without a map): an MCAP made with another map
+    is not the same ingest, even of the same file."""
+    if columns is None:
+        return None
+    from ingest.column_map import load_column_map
+
+    source = load_column_map(columns).source
+    return file_digest(Path(source), "the column map") if source else None
+
+
 def cache_key(
     source: Path,
     columns: str | Path | None,
@@ -59,15 +77,11 @@ def cache_key(
 ) -> str:
     """The key of one ingest: SHA-256 of its inputs' contents and settings."""
     from fusion.profile import load_profile
-    from ingest.column_map import load_column_map
 
-    profile = load_profile(imu)
     doc = {
-        "input": hashlib.sha256(Path(source).read_bytes()).hexdigest(),
-        "columns": None
-        if columns is None
-        else hashlib.sha256(Path(load_column_map(columns).source).read_bytes()).hexdigest(),
-        "profile": hashlib.sha256(Path(profile.source).read_bytes()).hexdigest(),
+        "input": file_digest(Path(source), "the telemetry file"),
+        "columns": columns_digest(columns),
+        "profile": file_digest(Path(load_profile(imu).source), "the profile"),
         "seed": seed,
         "rate_hz": rate_hz,
         "aircraft": aircraft,

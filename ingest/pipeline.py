@@ -19,6 +19,7 @@ from fusion.rotation import wrap_pi
 from fusion.states import BLOCKS
 from fusion.streams import ImuStream, Streams, TruthStream
 from ingest.attitude import derive_attitude
+from ingest.cache import columns_digest
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, draw_errors
 from ingest.mcap_write import as_stored
@@ -422,17 +423,6 @@ def ingest_segments(
         report.timings = dict(stages.timings)
         results.append((streams, report))
     return results
-
-
-def columns_digest(columns: str | Path | None) -> str | None:
-    """SHA-256 of the column map's bytes (None without a map): an MCAP made with another map
-    is not the same ingest, even of the same file."""
-    if columns is None:
-        return None
-    from ingest.column_map import load_column_map
-
-    source = load_column_map(columns).source
-    return hashlib.sha256(Path(source).read_bytes()).hexdigest() if source else None
 
 
 def _refuse_outputs(source: Path, paths: list[Path], force: bool) -> None:

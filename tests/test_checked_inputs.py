@@ -297,6 +297,17 @@ def test_user_cache_is_capped_and_cleared(tmp_path, monkeypatch, capsys) -> None
     assert not list(folder.glob("*.mcap")) and "removed 2 files" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", ["run", "ingest"])
+def test_a_folder_given_as_the_telemetry_is_one_paragraph(tmp_path, capsys, command) -> None:
+    """``replay run FOLDER`` once ended in IsADirectoryError: the cache key read the input's
+    bytes before any reader looked at it."""
+    folder = tmp_path / "flight"
+    folder.mkdir()
+    code = main([command, str(folder), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "is a folder" in err and "Traceback" not in err
+
+
 # ---------------------------------------------------------------------------------------------
 # outputs: checked first, never left half-written
 
