@@ -178,7 +178,7 @@ def _aid(s, pt, fs, aid, rec):
                     rec.innov_sigma[s, aid.rec_col[i] + k] = s_sigma[row0[i] + k]
 
 
-@compiled
+@compiled(nogil=True)  # releases the GIL: replay's start-up imports go on beside it
 def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
     """Run filter epochs ``s0 .. s1 - 1`` (see the named tuples above); ``open_loop``: no
     feedback, the output is the SINS minus the estimated navigation error."""

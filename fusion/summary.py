@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import gammaincinv
 
 from fusion import earth
+from fusion.chi2 import chi2_quantile
 from fusion.result import NavSeries, RunResult
 from fusion.states import BLOCKS
 
@@ -229,10 +229,9 @@ def rms(values: NDArray, mask: NDArray) -> tuple[float, float, float]:
 def chi2_band(dof: int, runs: int = 1) -> tuple[float, float]:
     """Two-sided 95 % band of the average of ``runs`` NEES values with ``dof`` each."""
     k = dof * runs
-    # the chi-square quantile through the regularised incomplete gamma function: scipy.special
-    # loads in a third of the time of scipy.stats, which replay would otherwise import for this
-    lo, hi = 2.0 * gammaincinv(k / 2.0, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
-    return float(lo / runs), float(hi / runs)
+    lo = chi2_quantile((1 - CONFIDENCE) / 2, k)
+    hi = chi2_quantile((1 + CONFIDENCE) / 2, k)
+    return lo / runs, hi / runs
 
 
 # ---------------------------------------------------------------------------------------------

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
 import json
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -262,6 +264,23 @@ def outages_from_args(
     return tuple(windows)
 
 
+def prefetch(*modules: str) -> threading.Thread:
+    """Import ``modules`` in a thread of their own, started now: the recording's rerun-sdk and
+    pyarrow (with the pandas pyarrow loads) take ~0.85 s to import, which the second core does
+    while the compiled filter loop runs without the GIL. Join it before using them."""
+
+    def work() -> None:
+        try:
+            for m in modules:
+                importlib.import_module(m)
+        except Exception:  # noqa: S110 - the caller's own import after join() raises it again
+            pass
+
+    thread = threading.Thread(target=work, name="prefetch")
+    thread.start()
+    return thread
+
+
 def cmd_run(args) -> int:
     source = Path(args.input)
     out = output_path(args.output, source.with_suffix(".rrd"))
@@ -284,6 +303,7 @@ def cmd_run(args) -> int:
             [s for s, _ in parts], args.outage or [], args.outage_start or []
         )
         config = FilterConfig.from_options(args, outages, args.seed)
+        recording = prefetch("recordings.rrd", "pandas")
         result = run_segments(parts, profile, config, stages)
         with stages.stage("mu, mu_i", 1):
             observability.fill(result, profile)
@@ -307,6 +327,7 @@ def cmd_run(args) -> int:
                     )
         result.properties.update(_properties(parts[0][0], profile, config))
         result.timings.update({f"{k}_s": v for k, v in stages.timings.items()})
+        recording.join()
         from recordings.rrd import write
 
         with stages.stage("recording", 1):
