@@ -63,13 +63,15 @@ def _rotvec2mat(v, out):
 
 @numba.njit(cache=True, inline="always")
 def _w_in(lat, h, v, w_ie, w_en):
-    """Earth rate and transport rate on (N, H, E), rad/s, into ``w_ie`` and ``w_en``."""
+    """Earth rate and transport rate on (N, H, E), rad/s, into ``w_ie`` and ``w_en``; returns
+    the radii of curvature (M, N) at ``lat`` it used."""
     m, n = _radii(lat)
     cl, sl = np.cos(lat), np.sin(lat)
     w_ie[0], w_ie[1], w_ie[2] = _RATE * cl, _RATE * sl, 0.0
     w_en[0] = v[2] / (n + h)
     w_en[1] = v[2] * sl / cl / (n + h)
     w_en[2] = -v[0] / (m + h)
+    return m, n
 
 
 @numba.njit(cache=True, inline="always")
@@ -85,14 +87,18 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
 
     pos (3,) [lat, lon, h]; vel (3,) (N, H, E); c_nb (3, 3); prev (4, 3) rows: previous dtheta,
     previous dvel, velocity one step back, [lat, lon, h] one step back (updated in place).
-    Works in preallocated scratch arrays: no allocation per sample.
+    Works in preallocated scratch arrays: no allocation per sample. The rates at the end of a
+    step are those at the start of the next (the same function of the same numbers), so they
+    are computed once per sample, as are the midpoint's radii.
     """
-    scratch = np.empty((12, 3))
+    scratch = np.empty((14, 3))
     w_ie, w_en, w_ie0, w_en0 = scratch[0], scratch[1], scratch[2], scratch[3]
     v_mid, tmp, tmp2, sc = scratch[4], scratch[5], scratch[6], scratch[7]
     dv_n, phi, zeta, v_new = scratch[8], scratch[9], scratch[10], scratch[11]
+    w_ie1, w_en1 = scratch[12], scratch[13]
     mats = np.empty((3, 3, 3))
     r_b, r_n, m1 = mats[0], mats[1], mats[2]
+    _w_in(pos[0], pos[2], vel, w_ie0, w_en0)
     for k in range(dtheta.shape[0]):
         th = dtheta[k]
         dv = dvel[k]
@@ -102,7 +108,7 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
             v_mid[i] = 1.5 * vel[i] - 0.5 * prev[2, i]
         lat_mid = 1.5 * pos[0] - 0.5 * prev[3, 0]
         h_mid = 1.5 * pos[2] - 0.5 * prev[3, 2]
-        _w_in(lat_mid, h_mid, v_mid, w_ie, w_en)
+        m, n = _w_in(lat_mid, h_mid, v_mid, w_ie, w_en)
         # sculling-corrected velocity increment, rotated to the midpoint frame
         _cross(th, dv, tmp)
         _cross(prev[0], dv, tmp2)
@@ -124,7 +130,6 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
             v_new[i] = vel[i] + dv_n[i] - 0.5 * tmp[i] - zeta[i] * h_dt
         v_new[1] -= g * h_dt
         # position: trapezoid in velocity, radii of curvature at the midpoint
-        m, n = _radii(lat_mid)
         h_new = pos[2] + 0.5 * (vel[1] + v_new[1]) * h_dt
         lat_new = pos[0] + 0.5 * (vel[0] + v_new[0]) / (m + h_mid) * h_dt
         lon_new = (
@@ -135,11 +140,11 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
         _cross(prev[0], th, tmp)
         for i in range(3):
             phi[i] = th[i] + tmp[i] / 12.0
-        _w_in(pos[0], pos[2], vel, w_ie0, w_en0)
         tmp2[0], tmp2[1], tmp2[2] = lat_new, lon_new, h_new
-        _w_in(lat_new, h_new, v_new, w_ie, w_en)
+        _w_in(lat_new, h_new, v_new, w_ie1, w_en1)
         for i in range(3):
-            zeta[i] = -0.5 * (w_ie0[i] + w_en0[i] + w_ie[i] + w_en[i]) * h_dt
+            zeta[i] = -0.5 * (w_ie0[i] + w_en0[i] + w_ie1[i] + w_en1[i]) * h_dt
+            w_ie0[i], w_en0[i] = w_ie1[i], w_en1[i]
         _rotvec2mat(phi, r_b)
         _rotvec2mat(zeta, r_n)
         _matmul(c_nb, r_b, m1)

@@ -186,19 +186,21 @@ def measurement_matrices(
     row0, n_rows = np.empty(len(SOURCES), dtype=np.int64), np.empty(len(SOURCES), dtype=np.int64)
     pt = _point(0.0, 0.0, 0.0, np.zeros(3), np.zeros(3), np.zeros(3), lever_arm_b, layout)
     with compiling():
-        _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out)
+        _batch(RECORDED_GROUP, lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out)
     return out
 
 
 @compiled
-def _batch(lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out):
-    """:func:`stack` of the recorded group at every point, into ``out`` (S, m, n)."""
+def _batch(group, lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out):
+    """:func:`stack` of ``group`` at every point, into ``out`` (S, m, n). The group comes in as
+    an argument, an int64 as in the filter's call: the constant would be typed as a literal and
+    compile a second specialisation of :func:`stack` (~5 s on the first run)."""
     for k in range(lat.shape[0]):
         pt.pos[0], pt.pos[2] = lat[k], h[k]
         for i in range(3):  # element copies: numba compiles no shape checks for them
             pt.vel[i], pt.euler[i], pt.w_ib[i] = v_n[k, i], euler[k, i], w_ib_b[k, i]
         euler2mat_into(euler[k, 0], euler[k, 1], euler[k, 2], pt.c_nb)
-        stack(RECORDED_GROUP, pt, used, data, 1.0, z, out[k], r, row0, n_rows)
+        stack(group, pt, used, data, 1.0, z, out[k], r, row0, n_rows)
 
 
 __all__ = ["SOURCES", "MEASUREMENTS", "Aiding", "EpochContext", "Point", "aiding", "stack"]
