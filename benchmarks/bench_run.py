@@ -109,9 +109,10 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
     from foundation.units import parse_quantity
     from fusion import observability
     from fusion.filter import FilterConfig, default_outage, run_filter
+    from fusion.measurements import MEASUREMENTS
     from fusion.profile import load_profile
     from ingest.pipeline import ingest
-    from recordings.rrd import write
+    from recordings.background import BackgroundRecording
 
     imports_s = time.perf_counter() - t_start
     with Stages(quiet=True) as stages:
@@ -119,12 +120,15 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
         streams, _ = ingest(csv, tmp / "bench.mcap", stages=stages)
         profile = load_profile("navigation")
         config = FilterConfig(outages=(default_outage(streams, parse_quantity(OUTAGE, "time")),))
+        # as replay run does it: the recording written beside the filter, the covariance
+        # history going to it chunk by chunk
+        recording = BackgroundRecording(tmp / "bench.rrd", config.layout, MEASUREMENTS, {})
         with stages.stage("strapdown + filter"):
-            result = run_filter(streams, profile, config)
+            result = run_filter(streams, profile, config, covariance=recording.covariance)
         with stages.stage("mu, mu_i"):
             observability.fill(result, profile)
         with stages.stage("recording"):
-            write(result, tmp / "bench.rrd")
+            recording.finish(result)
         total = time.perf_counter() - t0
     return {
         "flight": csv.name,

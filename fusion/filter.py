@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,7 @@ from fusion.rotation import euler2mat, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, NAVIGATION, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from fusion.streams import Streams
+from fusion.summary import nees
 
 #: the aircraft counts as airborne this high above its starting height (for the default outage)
 AIRBORNE_HEIGHT_M = 100.0
@@ -399,11 +401,21 @@ def setup(streams: Streams, profile: Profile, config: FilterConfig) -> Setup:
     )
 
 
+#: ``covariance(t, p)``: takes the posterior covariance ``p`` (C, n, n) of the steps at ``t``
+#: (C,) s, chunk by chunk in time order (the buffer is reused: copy what is kept)
+CovarianceSink = Callable[[NDArray, NDArray], None]
+
+
+def discard_covariance(t: NDArray, p: NDArray) -> None:
+    """The :data:`CovarianceSink` of a run whose covariance history nobody records."""
+
+
 def run_filter(
     streams: Streams,
     profile: Profile,
     config: FilterConfig,
     progress=None,
+    covariance: CovarianceSink | None = None,
 ) -> RunResult:
     """Replay the streams through the SINS and the Kalman filter (:mod:`fusion.filter_kernel`).
 
@@ -413,27 +425,58 @@ def run_filter(
     profile : the filter's model of the sensors (normally the generating profile)
     config : filter variant, tuning, outages
     progress : optional callable ``advance(n)`` for a progress bar over filter steps
+    covariance : where the posterior covariance history goes, :data:`KERNEL_CHUNK` steps at a
+        time, instead of being held: ``result.filt.covariance`` is then (0, n, n) and the
+        memory does not grow with it (31 MB per flight-hour for 33 states). Default: held.
     """
     su = setup(streams, profile, config)
-    rec = Records.empty(len(su.epochs), config.layout.size, config.keep_transition)
-    _loop(streams, profile, config, su, rec, progress)
-    return assemble(streams, config, su, rec)
+    n_cov = None if covariance is None else min(KERNEL_CHUNK, len(su.epochs))
+    rec = Records.empty(len(su.epochs), config.layout.size, config.keep_transition, n_cov)
+    nees = _loop(streams, profile, config, su, rec, progress, covariance)
+    if covariance is not None:  # the chunk buffer is not a history
+        rec = rec._replace(cov=np.empty((0,) + rec.cov.shape[1:]))
+    return assemble(streams, config, su, rec, nees)
 
 
-def assemble(streams: Streams, config: FilterConfig, su: Setup, rec: Records) -> RunResult:
-    """The run's result from what a filter loop recorded (``rec``) over the epochs of ``su``."""
+def _step_truth(
+    streams: Streams, su: Setup, rec: Records, steps: slice
+) -> tuple[NavSeries, NDArray]:
+    """The truth at filter ``steps`` and the SINS navigation error there (C, 9), in state
+    units, from what the loop recorded before feedback."""
+    tr, ks = streams.truth, su.k_end[steps]
+    t = tr.t[ks]
+    lin = rec.lin[steps]
+    lin = NavSeries(t, lin[:, 0], lin[:, 1], lin[:, 2], lin[:, 3:6], lin[:, 6:9])
+    truth = NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks])
+    return truth, _sins_error(lin, truth)
+
+
+def _nees(sins_error: NDArray, x: NDArray, cov: NDArray) -> NDArray:
+    """Navigation NEES (:func:`fusion.summary.nees`) of steps with SINS error ``sins_error``
+    (C, 9), estimate ``x`` (C, n) and posterior ``cov`` (C, n, n): of the error left after the
+    update."""
+    n_nav = sins_error.shape[1]
+    return nees(sins_error - x[:, :n_nav], cov[:, :n_nav, :n_nav])
+
+
+def assemble(
+    streams: Streams, config: FilterConfig, su: Setup, rec: Records, nees: NDArray | None = None
+) -> RunResult:
+    """The run's result from what a filter loop recorded (``rec``) over the epochs of ``su``;
+    the navigation NEES from ``rec.cov`` unless given (when the loop sent the history away)."""
     layout = config.layout
     tr, g = streams.truth, streams.gnss
     s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
-    ks = su.k_end
-    t = tr.t[ks]
+    t = tr.t[su.k_end]
     lin = NavSeries(
         t, rec.lin[:, 0], rec.lin[:, 1], rec.lin[:, 2], rec.lin[:, 3:6], rec.lin[:, 6:9]
     )
-    truth = NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks])
+    truth, sins_error = _step_truth(streams, su, rec, slice(None))
     truth_rec = np.zeros((s_len, n_st))
-    truth_rec[:, :n_nav] = _sins_error(lin, truth)
+    truth_rec[:, :n_nav] = sins_error
     truth_rec[:, n_nav:] = _truth_instruments(streams, layout)
+    if nees is None:
+        nees = _nees(sins_error, rec.x, rec.cov)
     estimate = NavSeries(
         t, rec.est[:, 0], rec.est[:, 1], rec.est[:, 2], rec.est[:, 3:6], rec.est[:, 6:9]
     )
@@ -450,6 +493,7 @@ def assemble(streams: Streams, config: FilterConfig, su: Setup, rec: Records) ->
         list(MEASUREMENTS),
         np.full(s_len, np.nan),
         np.full((s_len, n_st), np.nan),
+        nees,
     )
     events = list(su.init.events) + flight_events(streams)
     for a, b in config.outages:
@@ -502,8 +546,12 @@ def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
     )
 
 
-def _loop(streams, profile, config, su: Setup, rec: Records, progress) -> None:
-    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress."""
+def _loop(
+    streams, profile, config, su: Setup, rec: Records, progress, covariance: CovarianceSink | None
+) -> NDArray | None:
+    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress;
+    with a ``covariance`` sink, each chunk's covariance goes to it and the navigation NEES
+    (S,) is computed chunk by chunk and returned (else None: :func:`assemble` computes it)."""
     imu = streams.imu
     sins = Strapdown(su.init.state)
     if len(su.epochs):
@@ -515,11 +563,19 @@ def _loop(streams, profile, config, su: Setup, rec: Records, progress) -> None:
     imu_t = filter_kernel.Imu(imu.dtheta, imu.dvel, imu.dt)
     epochs = filter_kernel.Epochs(su.k_start, su.k_end, su.dt)
     noise = filter_kernel.Noise(su.qc, su.q_states)
+    nees = None if covariance is None else np.empty(len(su.epochs))
     for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
         s1 = min(s0 + KERNEL_CHUNK, len(su.epochs))
+        cov_base = 0 if covariance is None else s0
         with measurements.compiling():
             filter_kernel.run_epochs(
-                nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop
+                nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop, cov_base
             )
+        if covariance is not None:
+            steps = slice(s0, s1)
+            truth, sins_error = _step_truth(streams, su, rec, steps)
+            nees[steps] = _nees(sins_error, rec.x[steps], rec.cov[: s1 - s0])
+            covariance(truth.t, rec.cov[: s1 - s0])
         if progress is not None:
             progress(s1 - s0)
+    return nees

@@ -82,8 +82,9 @@ class Noise(NamedTuple):
 class Records(NamedTuple):
     """What the loop records at every filter step s (S steps, n states).
 
-    x, sigma : (S, n); cov : (S, n, n) posterior; innov, innov_sigma : (S, m) of the recorded
-    aiding group (:data:`fusion.measurements.MEASUREMENTS`), NaN without a fix; nis : (S,);
+    x, sigma : (S, n); cov : (S, n, n) posterior, or (C, n, n) for a chunk of C steps;
+    innov, innov_sigma : (S, m) of the recorded aiding group
+    (:data:`fusion.measurements.MEASUREMENTS`), NaN without a fix; nis : (S,);
     w, f : (S, 3) the step's mean corrected rate and specific force; lin, est : (S, 9) [lat,
     lon, h, v_n, euler] of the SINS before feedback and of the output; phi, prior : (S, n, n)
     when the transitions are kept, else (0, n, n)
@@ -103,13 +104,16 @@ class Records(NamedTuple):
     prior: NDArray
 
     @classmethod
-    def empty(cls, s_len: int, n: int, keep_transition: bool) -> Records:
+    def empty(
+        cls, s_len: int, n: int, keep_transition: bool, cov_len: int | None = None
+    ) -> Records:
+        """Records of ``s_len`` steps; ``cov_len`` steps of covariance (default all)."""
         s_phi = s_len if keep_transition else 0
         m = len(measurements.MEASUREMENTS)
         return cls(
             np.zeros((s_len, n)),
             np.zeros((s_len, n)),
-            np.zeros((s_len, n, n)),
+            np.zeros((s_len if cov_len is None else cov_len, n, n)),
             np.full((s_len, m), np.nan),
             np.full((s_len, m), np.nan),
             np.full(s_len, np.nan),
@@ -179,9 +183,11 @@ def _aid(s, pt, fs, aid, rec):
 
 
 @compiled(nogil=True)  # releases the GIL: replay's start-up imports go on beside it
-def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
+def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
     """Run filter epochs ``s0 .. s1 - 1`` (see the named tuples above); ``open_loop``: no
-    feedback, the output is the SINS minus the estimated navigation error."""
+    feedback, the output is the SINS minus the estimated navigation error. Step s's posterior
+    P goes to ``rec.cov[s - cov_base]``: 0 with the whole history, ``s0`` with a buffer of
+    one chunk of steps."""
     x, p, acc, keep, col = fs.x, fs.p, fs.acc, fs.keep, fs.col
     n = len(x)
     n_full = acc.shape[0]
@@ -286,4 +292,4 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop):
             rec.est[s, 6 + i] = euler[i]
         for i in range(n):
             rec.sigma[s, i] = np.sqrt(p[i, i])
-        _copy2(p, rec.cov[s])
+        _copy2(p, rec.cov[s - cov_base])

@@ -57,7 +57,9 @@ class FilterSeries:
     innovation, innovation_sigma : (S, m) with NaN where no measurement; nis : (S,);
     measurement_names : the m measurement components; mu : (S,), mu_i : (S, n) observability
     measures as log10 (see :mod:`fusion.observability`; +inf for a component in the null
-    space, NaN where not computed).
+    space, NaN where not computed); nees : (S,) the navigation NEES with ``covariance``, or
+    None to compute it from there (:func:`fusion.summary.navigation_nees`). ``covariance`` is
+    (0, n, n) when the filter sent the history to a recording instead of holding it.
     """
 
     layout: Layout
@@ -71,6 +73,7 @@ class FilterSeries:
     measurement_names: list[str]
     mu: NDArray
     mu_i: NDArray
+    nees: NDArray | None = None
 
     @property
     def error(self) -> NDArray:

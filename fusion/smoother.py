@@ -201,6 +201,7 @@ def as_result(result: RunResult, sm: Smoothed) -> RunResult:
         estimate=result.filt.estimate + sm.correction,
         sigma=sm.sigma,
         covariance=sm.covariance,
+        nees=None,  # the smoother's own, from its covariance
     )
     return replace(result, estimate=sm.estimate, filt=filt, transition={})
 

@@ -263,13 +263,21 @@ def horizontal_sigma(result: RunResult) -> NDArray:
     return np.hypot(*horizontal_sigmas(result))
 
 
-def navigation_nees(result: RunResult) -> NDArray:
-    """NEES of the 9 navigation errors per step (after the update), with the filter's P."""
-    f = result.filt
-    nav = f.layout.navigation
-    err = f.truth[:, nav] - f.estimate[:, nav]  # the error left after the correction
-    cov = f.covariance[:, nav, nav]
+def nees(err: NDArray, cov: NDArray) -> NDArray:
+    """Normalised estimation error squared e^T P^-1 e of each step: err (S, k), cov (S, k, k)."""
     return np.einsum("si,si->s", err, np.linalg.solve(cov, err[..., None])[..., 0])
+
+
+def navigation_nees(result: RunResult) -> NDArray:
+    """NEES of the 9 navigation errors per step (after the update), with the filter's P: as
+    the filter computed it (``filt.nees``, chunk by chunk when the covariance history was not
+    kept), else from ``filt.covariance``."""
+    f = result.filt
+    if f.nees is not None:
+        return f.nees
+    nav = f.layout.navigation
+    # the error left after the correction
+    return nees(f.truth[:, nav] - f.estimate[:, nav], f.covariance[:, nav, nav])
 
 
 def instrument_finals(result: RunResult) -> list[InstrumentFinal]:

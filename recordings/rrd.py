@@ -7,13 +7,15 @@ correlation tensors too, a chunk of steps at a time (:mod:`recordings.tensors`).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import uuid
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 import foundation
@@ -109,23 +111,76 @@ def write(
     Path
         ``path``.
     """
-    blueprint = bp.default_blueprint(run.filt.layout, run.filt.measurement_names)
-    rec = new_stream(application_id, recording_id or derived_recording_id(run))
-    with atomic_output(path, force=force) as tmp, utc_clock(run.properties):
+    layout, names = run.filt.layout, run.filt.measurement_names
+    with open_recording(
+        path,
+        layout,
+        names,
+        run.properties,
+        force=force,
+        recording_id=recording_id,
+        application_id=application_id,
+    ) as recorder:
+        recorder.run(run)
+    return Path(path)
+
+
+class Recorder:
+    """An open recording of one run, filled while the run goes on: the covariance history
+    chunk by chunk as the filter sends it (:meth:`covariance`, a
+    :data:`fusion.filter.CovarianceSink`), everything else once the run is complete
+    (:meth:`run`)."""
+
+    def __init__(self, rec: rr.RecordingStream, layout: Layout) -> None:
+        self.rec, self.layout, self._legend = rec, layout, True
+
+    def covariance(self, t: NDArray, p: NDArray) -> None:
+        """Log the posterior covariance ``p`` (C, n, n) of the steps at ``t`` (C,) s."""
+        log_covariance(self.rec, t, p, self.layout if self._legend else None)
+        self._legend = False
+
+    def run(self, run: RunResult) -> None:
+        """Log every part of ``run``; its covariance history too, if it holds one."""
+        if len(run.filt.covariance):
+            self.covariance(run.t, run.filt.covariance)
+        log_run(self.rec, run)
+
+
+@contextlib.contextmanager
+def open_recording(
+    path: str | Path,
+    layout: Layout,
+    measurement_names: Sequence[str],
+    properties: dict,
+    *,
+    force: bool = True,
+    recording_id: str | None = None,
+    application_id: str = APPLICATION_ID,
+    blueprint: rrb.Blueprint | None = None,
+) -> Iterator[Recorder]:
+    """A :class:`Recorder` writing to a temporary file beside ``path``, renamed to ``path`` once
+    the block ends without an error (else removed: all or nothing).
+
+    ``properties`` are the run's as far as known when it opens (input, seed, configuration):
+    they name the recording and fix its id (:func:`derived_recording_id`) and its UTC clock.
+    ``blueprint`` defaults to :func:`recordings.blueprint.default_blueprint`.
+    """
+    blueprint = blueprint or bp.default_blueprint(layout, list(measurement_names))
+    rec = new_stream(application_id, recording_id or derived_recording_id(properties))
+    with atomic_output(path, force=force) as tmp, utc_clock(properties):
         try:
             rec.save(tmp, default_blueprint=blueprint)
-            rec.send_recording_name(recording_name(run))
-            log_run(rec, run)
+            rec.send_recording_name(recording_name(properties))
+            yield Recorder(rec, layout)
             # The footer (the file's manifest) is written when the sink closes.
             rec.flush()
         finally:
             rec.disconnect()
-    return Path(path)
 
 
-def recording_name(run: RunResult) -> str:
+def recording_name(properties: dict) -> str:
     """What the viewer lists the recording as: the input and the filter variant."""
-    props = run.properties
+    props = properties
     source = props.get("input", {})
     name = Path(source.get("file") or "run").name if isinstance(source, dict) else str(source)
     variant = (
@@ -142,18 +197,18 @@ def new_stream(application_id: str, recording_id: str) -> rr.RecordingStream:
     return rec
 
 
-def derived_recording_id(run: RunResult) -> str:
-    """A UUID fixed by the run's properties (input digest, seed, configuration)."""
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, to_json(run.properties, indent=None)))
+def derived_recording_id(properties: dict) -> str:
+    """A UUID fixed by a run's properties (input digest, seed, configuration)."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, to_json(properties, indent=None)))
 
 
 def log_run(rec: rr.RecordingStream, run: RunResult) -> None:
-    """Log every part of ``run`` into ``rec``."""
+    """Log every part of ``run`` into ``rec`` but its covariance history (:class:`Recorder`
+    logs that, as it comes)."""
     log_metadata(rec, run)
     log_navigation(rec, run)
     log_navigation_errors(rec, run)
     log_filter_states(rec, run)
-    log_covariance(rec, run.t, run.filt.covariance, run.filt.layout)
     log_innovations(rec, run.t, run.filt)
     log_nees(rec, run)
     log_observability(rec, run.t, run.filt)

@@ -8,13 +8,12 @@ from __future__ import annotations
 import numpy as np
 import rerun.blueprint as rrb
 
-from foundation.atomic import atomic_output
 from fusion.result import RunResult
 from fusion.smoother import Smoothed, as_result
 from fusion.states import BLOCKS
 from recordings import BAND, ERROR, NAV_QUANTITIES, PLUS_3SIGMA, SIGMA_BAND, TIMELINE, rrd
 from recordings import blueprint as bp
-from recordings.series import lines, send_series, utc_clock
+from recordings.series import lines, send_series
 
 SMOOTHER = "smoother"
 
@@ -100,15 +99,12 @@ def write_recording(result: RunResult, sm: Smoothed, path, force: bool = True):
         auto_views=False,
         collapse_panels=False,
     )
-    rec = rrd.new_stream(rrd.APPLICATION_ID, rrd.derived_recording_id(result))
-    with atomic_output(path, force=force) as tmp, utc_clock(result.properties):
-        try:
-            rec.save(tmp, default_blueprint=blueprint)
-            rrd.log_run(rec, result)
-            log_smoother(rec, result, sm)
-            rec.flush()
-        finally:
-            rec.disconnect()
+    layout, names = result.filt.layout, result.filt.measurement_names
+    with rrd.open_recording(
+        path, layout, names, result.properties, force=force, blueprint=blueprint
+    ) as recorder:
+        recorder.run(result)
+        log_smoother(recorder.rec, result, sm)
     return path
 
 

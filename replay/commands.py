@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
 import json
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -21,16 +19,20 @@ from fusion import observability
 from fusion.alignment import stationary_end
 from fusion.filter import (
     OPTION_FIELDS,
+    CovarianceSink,
     FilterConfig,
     default_outage,
+    discard_covariance,
     outage_problem,
     outage_span,
     run_filter,
 )
+from fusion.measurements import MEASUREMENTS
 from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
 from fusion.streams import Streams
 from fusion.summary import Figures, run_figures
+from recordings.background import BackgroundRecording
 
 if TYPE_CHECKING:  # the pipeline (and its spline fitting) is imported only when ingesting
     from ingest.pipeline import IngestReport
@@ -126,12 +128,17 @@ def _where(parts: list[Streams], mcap: Path, how: str) -> str:
 
 
 def run_one(
-    streams: Streams, profile: Profile, config: FilterConfig, stages: Stages, label: str = ""
+    streams: Streams,
+    profile: Profile,
+    config: FilterConfig,
+    stages: Stages,
+    label: str = "",
+    covariance: CovarianceSink | None = None,
 ) -> RunResult:
     n_steps = len(streams.gnss.t)
     t0 = time.perf_counter()
     with stages.stage(f"filter {label}".strip(), n_steps) as advance:
-        result = run_filter(streams, profile, config, progress=advance)
+        result = run_filter(streams, profile, config, progress=advance, covariance=covariance)
     result.timings["filter_s"] = time.perf_counter() - t0
     return result
 
@@ -142,9 +149,11 @@ def run_segments(
     config: FilterConfig,
     stages: Stages,
     label: str = "",
+    covariance: CovarianceSink | None = None,
 ) -> RunResult:
     """:func:`run_one` on each segment in turn (seed ``config.seed + i``), joined into one
-    result; a filter start without alignment is a warning in ``properties["warnings"]``."""
+    result; a filter start without alignment is a warning in ``properties["warnings"]``;
+    ``covariance``: where the covariance history goes (:func:`fusion.filter.run_filter`)."""
     from ingest.segments import airborne_start_warning, concat_results, started_at_rest
 
     results, starts, warnings = [], [], []
@@ -157,7 +166,8 @@ def run_segments(
             )
         where = f"segment {i + 1} of {len(parts)}: " if len(parts) > 1 else ""
         seg_label = f"{label} {where}".strip().rstrip(":")
-        res = run_one(streams, profile, replace(config, seed=config.seed + i), stages, seg_label)
+        seg_config = replace(config, seed=config.seed + i)
+        res = run_one(streams, profile, seg_config, stages, seg_label, covariance)
         at_rest = started_at_rest(res)
         starts.append("alignment" if at_rest else "airborne")
         if not at_rest:
@@ -264,23 +274,6 @@ def outages_from_args(
     return tuple(windows)
 
 
-def prefetch(*modules: str) -> threading.Thread:
-    """Import ``modules`` in a thread of their own, started now: the recording's rerun-sdk and
-    pyarrow (with the pandas pyarrow loads) take ~0.85 s to import, which the second core does
-    while the compiled filter loop runs without the GIL. Join it before using them."""
-
-    def work() -> None:
-        try:
-            for m in modules:
-                importlib.import_module(m)
-        except Exception:  # noqa: S110 - the caller's own import after join() raises it again
-            pass
-
-    thread = threading.Thread(target=work, name="prefetch")
-    thread.start()
-    return thread
-
-
 def cmd_run(args) -> int:
     source = Path(args.input)
     out = output_path(args.output, source.with_suffix(".rrd"))
@@ -303,40 +296,51 @@ def cmd_run(args) -> int:
             [s for s, _ in parts], args.outage or [], args.outage_start or []
         )
         config = FilterConfig.from_options(args, outages, args.seed)
-        recording = prefetch("recordings.rrd", "pandas")
-        result = run_segments(parts, profile, config, stages)
-        with stages.stage("mu, mu_i", 1):
-            observability.fill(result, profile)
-        smoothed = None
-        if args.smooth:
-            from fusion.smoother import outage_comparison, smooth
+        properties = _properties(parts[0][0], profile, config)
+        # The recording is written beside the filter and takes its covariance history chunk
+        # by chunk; the smoother needs that history whole and writes its own recording.
+        recording = None
+        if not args.smooth:
+            recording = BackgroundRecording(out, config.layout, MEASUREMENTS, properties)
+        try:
+            sink = recording.covariance if recording else None
+            result = run_segments(parts, profile, config, stages, covariance=sink)
+            with stages.stage("mu, mu_i", 1):
+                observability.fill(result, profile)
+            smoothed = None
+            if args.smooth:
+                from fusion.smoother import outage_comparison, smooth
 
-            with stages.stage("smoother", 1):
-                smoothed = smooth(result, open_loop=config.open_loop)
-            result.properties["smoother"] = {"outages": outage_comparison(result, smoothed)}
-        variants = {}
-        if args.compare:
-            for states in (15, 33):
-                for tuning in ("theoretical", "recommended"):
-                    cfg = replace(config, states=states, tuning=tuning)
-                    label = f"{states} states, {tuning}"
-                    variants[label] = (
-                        result
-                        if (states, tuning) == (config.states, config.tuning)
-                        else run_segments(parts, profile, cfg, stages, label)
-                    )
-        result.properties.update(_properties(parts[0][0], profile, config))
-        result.timings.update({f"{k}_s": v for k, v in stages.timings.items()})
-        recording.join()
-        from recordings.rrd import write
+                with stages.stage("smoother", 1):
+                    smoothed = smooth(result, open_loop=config.open_loop)
+                outages_cmp = outage_comparison(result, smoothed)
+                result.properties["smoother"] = {"outages": outages_cmp}
+            variants = {}
+            if args.compare:
+                for states in (15, 33):
+                    for tuning in ("theoretical", "recommended"):
+                        cfg = replace(config, states=states, tuning=tuning)
+                        label = f"{states} states, {tuning}"
+                        variants[label] = (
+                            result
+                            if (states, tuning) == (config.states, config.tuning)
+                            else run_segments(
+                                parts, profile, cfg, stages, label, discard_covariance
+                            )
+                        )
+            result.properties.update(properties)
+            result.timings.update({f"{k}_s": v for k, v in stages.timings.items()})
+            with stages.stage("recording", 1):
+                if smoothed is not None:
+                    from recordings.smoother import write_recording
 
-        with stages.stage("recording", 1):
-            if smoothed is not None:
-                from recordings.smoother import write_recording
-
-                write_recording(result, smoothed, out, force=True)
-            else:
-                write(result, out, force=True)
+                    write_recording(result, smoothed, out, force=True)
+                else:
+                    recording.finish(result)
+        except BaseException:
+            if recording is not None:
+                recording.abort()
+            raise
     total = time.perf_counter() - t_start
     reports = [report for _, report in parts if report is not None]
     for report in reports:

@@ -162,7 +162,7 @@ def failed_row(run: Run, exc: BaseException) -> dict:
 
 def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
     """Filter (and smooth) one configuration on ``streams``; the row of figures."""
-    from fusion.filter import FilterConfig, default_outage, run_filter
+    from fusion.filter import FilterConfig, default_outage, discard_covariance, run_filter
     from fusion.summary import horizontal_sigma, navigation_nees, run_figures
 
     c = run.config
@@ -174,7 +174,8 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
             outages = ((c.outage_start, c.outage_start + c.outage),)
     fc = FilterConfig.from_options(c, outages, run.seed)
     t0, c0 = time.perf_counter(), time.thread_time()
-    res = run_filter(streams, profile, fc)
+    # only the smoother needs the covariance history; the figures take the NEES chunk by chunk
+    res = run_filter(streams, profile, fc, covariance=None if c.smooth else discard_covariance)
     row = config_columns(run) | {
         "status": "ok",
         "time_filter_s": time.perf_counter() - t0,
