@@ -154,7 +154,8 @@ def compile_notice(quiet: bool) -> None:
     if quiet or any(any((root / p / "__pycache__").glob("*.nbi")) for p in KERNEL_PACKAGES):
         return
     print(
-        f"replay: compiling the numba kernels once (~{FIRST_COMPILE_S} s); later runs reuse them.",
+        f"replay: compiling the numba kernels once (~{FIRST_COMPILE_S} s, in two processes); "
+        "later runs reuse them.",
         file=sys.stderr,
     )
 

@@ -15,7 +15,7 @@ from rich.markup import escape
 from foundation.atomic import output_path, refuse_existing, refuse_input_as_output
 from foundation.errors import InputError
 from foundation.progress import Stages, console, table
-from fusion import observability
+from fusion import observability, warmup
 from fusion.alignment import stationary_end
 from fusion.filter import (
     OPTION_FIELDS,
@@ -281,6 +281,9 @@ def cmd_run(args) -> int:
     refuse_existing(out, args.force)
     profile = load_profile(args.imu)
     t_start = time.perf_counter()
+    # on a fresh install, a second process compiles the filter's kernels while this one reads
+    # and ingests the flight (fusion/warmup.py); it is left to finish even if this run fails
+    compiling = warmup.start()
     with Stages(quiet=args.quiet) as stages:
         parts, cache_line = load_segments(
             source,
@@ -299,6 +302,9 @@ def cmd_run(args) -> int:
         properties = _properties(parts[0][0], profile, config)
         # The recording is written beside the filter and takes its covariance history chunk
         # by chunk; the smoother needs that history whole and writes its own recording.
+        if compiling is not None:
+            with stages.stage("compiling the filter's kernels (first run only)", 1):
+                compiling.wait()
         recording = None
         if not args.smooth:
             recording = BackgroundRecording(out, config.layout, MEASUREMENTS, properties)
