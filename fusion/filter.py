@@ -546,12 +546,9 @@ def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
     )
 
 
-def _loop(
-    streams, profile, config, su: Setup, rec: Records, progress, covariance: CovarianceSink | None
-) -> NDArray | None:
-    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress;
-    with a ``covariance`` sink, each chunk's covariance goes to it and the navigation NEES
-    (S,) is computed chunk by chunk and returned (else None: :func:`assemble` computes it)."""
+def kernel_inputs(streams: Streams, profile: Profile, config: FilterConfig, su: Setup) -> tuple:
+    """(nav, fs, imu, epochs, noise, aid): the named tuples :func:`fusion.filter_kernel.run_epochs`
+    takes besides the records, at the first epoch of ``su``."""
     imu = streams.imu
     sins = Strapdown(su.init.state)
     if len(su.epochs):
@@ -563,6 +560,16 @@ def _loop(
     imu_t = filter_kernel.Imu(imu.dtheta, imu.dvel, imu.dt)
     epochs = filter_kernel.Epochs(su.k_start, su.k_end, su.dt)
     noise = filter_kernel.Noise(su.qc, su.q_states)
+    return nav, fs, imu_t, epochs, noise, aid
+
+
+def _loop(
+    streams, profile, config, su: Setup, rec: Records, progress, covariance: CovarianceSink | None
+) -> NDArray | None:
+    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress;
+    with a ``covariance`` sink, each chunk's covariance goes to it and the navigation NEES
+    (S,) is computed chunk by chunk and returned (else None: :func:`assemble` computes it)."""
+    nav, fs, imu_t, epochs, noise, aid = kernel_inputs(streams, profile, config, su)
     nees = None if covariance is None else np.empty(len(su.epochs))
     for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
         s1 = min(s0 + KERNEL_CHUNK, len(su.epochs))

@@ -1,16 +1,17 @@
-"""Compile the filter's and observability's kernels ahead, in a process of their own.
+"""Compile the filter's kernels ahead, in two processes at once.
 
-On a fresh install numba compiles every kernel at its first call and caches it beside the code
-(``replay run``'s first run: ~50 s, most of it the filter loop). ``replay run`` starts this
-module as a second process when the filter loop has no cached code yet: it runs the filter and
-the observability measures on a two-minute stationary flight made here, which compiles and
-caches their kernels, while the first process reads and ingests the user's flight (which
-compiles the ingest kernels). The first process then waits for it and loads the kernels from
-the cache. The kernels' argument types do not depend on the flight (arrays made by the
-filter's setup, float64 C-contiguous streams), so what is compiled here is what the run
-needs; ``tests/test_warmup.py`` checks that the run then compiles nothing of its own.
+On a fresh install numba compiles every kernel at its first call and caches it beside the code;
+the filter loop takes ~42 s of it in one process, most of it its callees, each compiled (and
+cached) on its own. ``replay run`` therefore starts ``python -m fusion.warmup --share second``
+when the loop has no cached code yet: that process compiles one share of the callees
+(:data:`SHARES`) while the first one reads and ingests the flight and then compiles the other
+share (:func:`finish`); the loop itself, compiled next, finds them all in the cache. Each
+callee is compiled for the argument types the loop calls it with, taken from the loop's own
+inputs on a two-minute stationary flight made here (the types do not depend on the flight:
+the setup's arrays and float64 C-contiguous streams). ``tests/test_warmup.py`` checks that a
+run after both shares compiles only the loop and the observability kernels.
 
-Run as ``python -m fusion.warmup``; exit status 0 when done.
+Run as ``python -m fusion.warmup --share second`` (or ``first``).
 """
 
 from __future__ import annotations
@@ -59,17 +60,84 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
     return Streams(imu, truth, gnss, baro)
 
 
-def warm() -> None:
-    """Filter and observability on :func:`stationary_streams`, with a short outage."""
-    from fusion import observability
-    from fusion.filter import FilterConfig, discard_covariance, run_filter
+#: the filter loop's callees, in two shares of about equal compile time (s, this machine,
+#: one process): the aiding update with its measurement models (~14) and F (~8); the
+#: prediction (~4), the strapdown (~4), the IMU correction and the copies (~2)
+SHARES = {
+    "second": ("aid", "system_matrix"),
+    "first": ("predict", "integrate", "imu_inverse", "copy"),
+}
+
+
+def compile_share(share: str) -> None:
+    """Compile the callees of ``share`` for the types the loop calls them with."""
+    from numba import typeof
+
+    from fusion import error_model, kalman, measurements, strapdown
+    from fusion import filter_kernel as fk
+    from fusion.filter import KERNEL_CHUNK, Records, kernel_inputs, setup
+    from fusion.measurements.point import ATT, Point
     from fusion.profile import load_profile
 
     profile = load_profile("navigation")
     streams = stationary_streams()
-    config = FilterConfig(outages=((60.0, 80.0),))
-    result = run_filter(streams, profile, config, covariance=discard_covariance)
-    observability.fill(result, profile)
+    config = _config()
+    su = setup(streams, profile, config)
+    nav, fs, imu, ep, noise, aid = kernel_inputs(streams, profile, config, su)
+    n, n_full = len(fs.x), len(fs.acc)
+    rec = Records.empty(len(su.epochs), n, False, KERNEL_CHUNK)
+    v3, m3, blk = np.empty(3), np.empty((3, 3)), np.empty((10, 3))
+    point = Point(nav.pos, nav.vel, nav.c_nb, v3, v3, aid.lever, fs.acc, fs.col)
+    calls = {  # the loop's calls, with stand-ins of its arguments' types
+        "aid": (fk._aid, (np.int64(0), point, fs, aid, rec)),
+        "system_matrix": (
+            error_model._system_matrix_kernel,
+            (0.0, 0.0, nav.vel, v3, v3, v3, np.empty((n_full, n_full)), np.empty((n_full, 6))),
+        ),
+        "predict": (
+            kalman.predict,
+            (fs.x, fs.p, np.empty((n, n)), m3, noise.q_states, 0.0, np.int64(fs.col[ATT] + 3)),
+        ),
+        "integrate": (
+            strapdown._integrate,
+            (
+                nav.pos,
+                nav.vel,
+                nav.c_nb,
+                nav.prev,
+                blk,
+                blk,
+                imu.dt,
+                blk,
+                blk,
+                np.empty((10, 3, 3)),
+            ),
+        ),
+        "imu_inverse": (fk._imu_inverse, (fs.acc, fs.acc)),
+        "copy": (fk._copy2, (m3, m3)),
+    }
+    with measurements.compiling():
+        for name in SHARES[share]:
+            kernel, args = calls[name]
+            kernel.compile(tuple(typeof(a) for a in args))
+
+
+def start() -> subprocess.Popen | None:
+    """The second share in a second process, if the loop is not cached yet; else None."""
+    if kernels_cached():
+        return None
+    return subprocess.Popen(
+        [sys.executable, "-m", "fusion.warmup", "--share", "second"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def finish(second: subprocess.Popen | None) -> None:
+    """Compile the first share here, then wait for the second process (see :func:`start`)."""
+    if second is not None:
+        compile_share("first")
+        second.wait()
 
 
 def kernels_cached() -> bool:
@@ -83,16 +151,14 @@ def kernels_cached() -> bool:
     return index.exists()
 
 
-def start() -> subprocess.Popen | None:
-    """:func:`warm` in a second process, if the kernels are not cached yet; else None."""
-    if kernels_cached():
-        return None
-    return subprocess.Popen(
-        [sys.executable, "-m", "fusion.warmup"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+def _config():
+    """The filter configuration the stationary flight runs with: a short outage inside."""
+    from fusion.filter import FilterConfig
+
+    return FilterConfig(outages=((60.0, 80.0),))
 
 
 if __name__ == "__main__":
-    warm()
+    if sys.argv[1:2] != ["--share"] or sys.argv[2:3] not in ([k] for k in SHARES):
+        sys.exit(f"usage: python -m fusion.warmup --share {{{','.join(SHARES)}}}")
+    compile_share(sys.argv[2])

@@ -304,7 +304,7 @@ def cmd_run(args) -> int:
         # by chunk; the smoother needs that history whole and writes its own recording.
         if compiling is not None:
             with stages.stage("compiling the filter's kernels (first run only)", 1):
-                compiling.wait()
+                warmup.finish(compiling)
         recording = None
         if not args.smooth:
             recording = BackgroundRecording(out, config.layout, MEASUREMENTS, properties)

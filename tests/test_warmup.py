@@ -1,4 +1,5 @@
-"""The kernels compiled ahead by ``python -m fusion.warmup`` are the ones a real run needs."""
+"""The kernels compiled ahead by the two shares of :mod:`fusion.warmup` are the ones a real run
+needs."""
 
 from __future__ import annotations
 
@@ -27,6 +28,9 @@ class Listener(event.Listener):
             compiled.append(f.__module__ + "." + f.__qualname__)
     def on_end(self, ev):
         pass
+if sys.argv[2] == "full":  # this process compiles the first share, as replay run does
+    from fusion.warmup import compile_share
+    compile_share("first")
 event.register("numba:compile", Listener())
 if sys.argv[2] == "small":  # the control: one small kernel, compiled on a cold cache
     from fusion.error_model import sensor_error_jacobian
@@ -56,9 +60,24 @@ def test_the_stationary_flight_is_at_rest() -> None:
     np.testing.assert_allclose(w, 7.292115e-5, rtol=1e-6)  # the Earth's rate
 
 
-@pytest.mark.slow  # compiles every filter and observability kernel once (~45 s)
-def test_a_run_after_the_warmup_compiles_none_of_the_fusion_kernels(synthetic_csv, tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), PYTHONPATH=str(ROOT))
+#: the loop's callees of both shares (and the measurement stack the update compiles)
+SHARED = (
+    "fusion.filter_kernel._aid",
+    "fusion.error_model._system_matrix_kernel",
+    "fusion.kalman.predict",
+    "fusion.strapdown._integrate",
+    "fusion.filter_kernel._imu_inverse",
+    "fusion.filter_kernel._copy2",
+    "fusion.measurements.stack",
+    "fusion.kalman.update",
+)
+
+
+@pytest.mark.slow  # compiles the filter's kernels once (~45 s)
+def test_after_both_shares_a_run_compiles_only_the_loop_and_observability(
+    synthetic_csv, tmp_path
+) -> None:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
 
     def compiled_by(mode: str, cache: str) -> list[str]:
         run_env = dict(env, NUMBA_CACHE_DIR=str(tmp_path / cache))
@@ -74,5 +93,19 @@ def test_a_run_after_the_warmup_compiles_none_of_the_fusion_kernels(synthetic_cs
 
     # the control: on a cold cache the probe sees what is compiled
     assert "fusion.error_model._sensor_error_jacobian_into" in compiled_by("small", "cold")
-    subprocess.run([sys.executable, "-m", "fusion.warmup"], env=env, check=True, timeout=600)
-    assert compiled_by("full", "numba") == []
+    second = [sys.executable, "-m", "fusion.warmup", "--share", "second"]
+    cache = dict(env, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    subprocess.run(second, env=cache, check=True, timeout=600)
+    compiled = compiled_by("full", "numba")
+    assert "fusion.filter_kernel.run_epochs" in compiled  # the loop itself: compiled here
+    assert [name for name in compiled if name in SHARED] == []  # its callees: from the cache
+
+
+def test_the_warmup_refuses_an_unknown_share() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "fusion.warmup", "--share", "third"],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode != 0 and "usage" in out.stderr
