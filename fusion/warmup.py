@@ -60,11 +60,13 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
     return Streams(imu, truth, gnss, baro)
 
 
-#: the filter loop's callees, in two shares of about equal compile time (s, this machine,
-#: one process): the aiding update with its measurement models (~14) and F (~8); the
-#: prediction (~4), the strapdown (~4), the IMU correction and the copies (~2)
+#: the filter loop's callees and the observability kernels, in two shares (compile s, this
+#: machine, one process): the aiding update with its measurement models (~14), F (~8) and
+#: observability's batched F, Phi and H (~4, the measurement models cached by then); the
+#: prediction (~4), the strapdown (~4), the IMU correction and the copies (~2), compiled by
+#: replay run itself after its ingest
 SHARES = {
-    "second": ("aid", "system_matrix"),
+    "second": ("aid", "system_matrix", "system_matrices", "transitions", "batch"),
     "first": ("predict", "integrate", "imu_inverse", "copy"),
 }
 
@@ -115,6 +117,20 @@ def compile_share(share: str) -> None:
         ),
         "imu_inverse": (fk._imu_inverse, (fs.acc, fs.acc)),
         "copy": (fk._copy2, (m3, m3)),
+        # observability's, on the linearisation points (views of the run's series: 'A')
+        "system_matrices": (
+            error_model._system_matrices_kernel,
+            (v3, v3, blk, blk, blk, blk, fs.keep, np.empty((2, n, n))),
+        ),
+        "transitions": (
+            error_model._transitions_kernel,
+            (np.empty((2, n, n)), v3, np.int64(9), np.empty((2, n, n))),
+        ),
+        "batch": (
+            measurements._batch,
+            (np.int64(0), blk[:, 0], blk[:, 0], blk[:, :2], blk[:, :2], blk, point, aid.used[0])
+            + (aid.data[0], v3, m3, fs.col, fs.col, np.empty((2, 6, n))),
+        ),
     }
     with measurements.compiling():
         for name in SHARES[share]:

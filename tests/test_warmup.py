@@ -60,7 +60,7 @@ def test_the_stationary_flight_is_at_rest() -> None:
     np.testing.assert_allclose(w, 7.292115e-5, rtol=1e-6)  # the Earth's rate
 
 
-#: the loop's callees of both shares (and the measurement stack the update compiles)
+#: the kernels of both shares (and the measurement stack the update compiles)
 SHARED = (
     "fusion.filter_kernel._aid",
     "fusion.error_model._system_matrix_kernel",
@@ -70,13 +70,14 @@ SHARED = (
     "fusion.filter_kernel._copy2",
     "fusion.measurements.stack",
     "fusion.kalman.update",
+    "fusion.error_model._system_matrices_kernel",
+    "fusion.error_model._transitions_kernel",
+    "fusion.measurements._batch",
 )
 
 
 @pytest.mark.slow  # compiles the filter's kernels once (~45 s)
-def test_after_both_shares_a_run_compiles_only_the_loop_and_observability(
-    synthetic_csv, tmp_path
-) -> None:
+def test_after_both_shares_a_run_compiles_only_the_loop(synthetic_csv, tmp_path) -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
 
     def compiled_by(mode: str, cache: str) -> list[str]:
@@ -98,7 +99,7 @@ def test_after_both_shares_a_run_compiles_only_the_loop_and_observability(
     subprocess.run(second, env=cache, check=True, timeout=600)
     compiled = compiled_by("full", "numba")
     assert "fusion.filter_kernel.run_epochs" in compiled  # the loop itself: compiled here
-    assert [name for name in compiled if name in SHARED] == []  # its callees: from the cache
+    assert [name for name in compiled if name in SHARED] == []  # the rest: from the cache
 
 
 def test_the_warmup_refuses_an_unknown_share() -> None:
