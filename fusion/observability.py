@@ -75,13 +75,14 @@ WINDOW_S = 600.0
 #: make the stacked SVD twenty times smaller than one at every 1 s step would be
 NODE_SPACING_S = 20.0
 #: filter steps :func:`fill` linearises at once (rounded down to whole node segments): each
-#: (steps, n, n) array of a chunk (F, Phi and their temporaries) is then ~18 MB for n = 33,
-#: where the whole of an 11 h flight at 1 Hz would take ~0.35 GB per array (the long-haul run
-#: of ``benchmarks/bench_run.py`` measures the peak)
-CHUNK_STEPS = 2048
+#: (steps, n, n) array of a chunk (F, Phi and their temporaries) is then ~4.5 MB for n = 33,
+#: where the whole of an 11 h flight at 1 Hz would take ~0.35 GB per array. With
+#: :data:`CHUNK_WINDOWS`, what fill adds to the peak on il96: 85 MB at 2048 steps and 256
+#: windows, 31 MB at 512 and 64, in the same 0.45 s, the measures bit-identical
+CHUNK_STEPS = 512
 #: windows per stacked SVD: its (windows, 6 * nodes, n) matrices, their U, M^+ and |M^+| are
-#: then ~12 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)
-CHUNK_WINDOWS = 256
+#: then ~3 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)
+CHUNK_WINDOWS = 64
 
 
 _L = LAYOUT_ALL
