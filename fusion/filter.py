@@ -36,7 +36,7 @@ from fusion.rotation import euler2mat, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, NAVIGATION, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
 from fusion.streams import Streams
-from fusion.summary import nees
+from fusion.summary import navigation_nees_of
 
 #: the aircraft counts as airborne this high above its starting height (for the default outage)
 AIRBORNE_HEIGHT_M = 100.0
@@ -438,25 +438,16 @@ def run_filter(
     return assemble(streams, config, su, rec, nees)
 
 
-def _step_truth(
+def _step_series(
     streams: Streams, su: Setup, rec: Records, steps: slice
-) -> tuple[NavSeries, NDArray]:
-    """The truth at filter ``steps`` and the SINS navigation error there (C, 9), in state
-    units, from what the loop recorded before feedback."""
+) -> tuple[NavSeries, NavSeries]:
+    """(the SINS before feedback, the truth) at filter ``steps``, from what the loop recorded."""
     tr, ks = streams.truth, su.k_end[steps]
-    t = tr.t[ks]
-    lin = rec.lin[steps]
-    lin = NavSeries(t, lin[:, 0], lin[:, 1], lin[:, 2], lin[:, 3:6], lin[:, 6:9])
-    truth = NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks])
-    return truth, _sins_error(lin, truth)
-
-
-def _nees(sins_error: NDArray, x: NDArray, cov: NDArray) -> NDArray:
-    """Navigation NEES (:func:`fusion.summary.nees`) of steps with SINS error ``sins_error``
-    (C, 9), estimate ``x`` (C, n) and posterior ``cov`` (C, n, n): of the error left after the
-    update."""
-    n_nav = sins_error.shape[1]
-    return nees(sins_error - x[:, :n_nav], cov[:, :n_nav, :n_nav])
+    t, lin = tr.t[ks], rec.lin[steps]
+    return (
+        NavSeries(t, lin[:, 0], lin[:, 1], lin[:, 2], lin[:, 3:6], lin[:, 6:9]),
+        NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks]),
+    )
 
 
 def assemble(
@@ -465,18 +456,15 @@ def assemble(
     """The run's result from what a filter loop recorded (``rec``) over the epochs of ``su``;
     the navigation NEES from ``rec.cov`` unless given (when the loop sent the history away)."""
     layout = config.layout
-    tr, g = streams.truth, streams.gnss
+    g = streams.gnss
     s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
-    t = tr.t[su.k_end]
-    lin = NavSeries(
-        t, rec.lin[:, 0], rec.lin[:, 1], rec.lin[:, 2], rec.lin[:, 3:6], rec.lin[:, 6:9]
-    )
-    truth, sins_error = _step_truth(streams, su, rec, slice(None))
+    lin, truth = _step_series(streams, su, rec, slice(None))
+    t = lin.t
     truth_rec = np.zeros((s_len, n_st))
-    truth_rec[:, :n_nav] = sins_error
+    truth_rec[:, :n_nav] = _sins_error(lin, truth)
     truth_rec[:, n_nav:] = _truth_instruments(streams, layout)
     if nees is None:
-        nees = _nees(sins_error, rec.x, rec.cov)
+        nees = navigation_nees_of(truth_rec, rec.x, rec.cov, layout.navigation)
     estimate = NavSeries(
         t, rec.est[:, 0], rec.est[:, 1], rec.est[:, 2], rec.est[:, 3:6], rec.est[:, 6:9]
     )
@@ -579,10 +567,11 @@ def _loop(
                 nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop, cov_base
             )
         if covariance is not None:
-            steps = slice(s0, s1)
-            truth, sins_error = _step_truth(streams, su, rec, steps)
-            nees[steps] = _nees(sins_error, rec.x[steps], rec.cov[: s1 - s0])
-            covariance(truth.t, rec.cov[: s1 - s0])
+            steps, cov = slice(s0, s1), rec.cov[: s1 - s0]
+            lin, truth = _step_series(streams, su, rec, steps)
+            error = _sins_error(lin, truth)
+            nees[steps] = navigation_nees_of(error, rec.x[steps], cov, config.layout.navigation)
+            covariance(truth.t, cov)
         if progress is not None:
             progress(s1 - s0)
     return nees

@@ -268,6 +268,13 @@ def nees(err: NDArray, cov: NDArray) -> NDArray:
     return np.einsum("si,si->s", err, np.linalg.solve(cov, err[..., None])[..., 0])
 
 
+def navigation_nees_of(truth: NDArray, estimate: NDArray, cov: NDArray, nav: slice) -> NDArray:
+    """NEES of the navigation states ``nav`` per step, of the error left after the update:
+    ``truth`` (S, >= 9) the SINS error before it, ``estimate`` (S, n) the filter's, ``cov``
+    (S, n, n) its posterior P."""
+    return nees(truth[:, nav] - estimate[:, nav], cov[:, nav, nav])
+
+
 def navigation_nees(result: RunResult) -> NDArray:
     """NEES of the 9 navigation errors per step (after the update), with the filter's P: as
     the filter computed it (``filt.nees``, chunk by chunk when the covariance history was not
@@ -275,9 +282,7 @@ def navigation_nees(result: RunResult) -> NDArray:
     f = result.filt
     if f.nees is not None:
         return f.nees
-    nav = f.layout.navigation
-    # the error left after the correction
-    return nees(f.truth[:, nav] - f.estimate[:, nav], f.covariance[:, nav, nav])
+    return navigation_nees_of(f.truth, f.estimate, f.covariance, f.layout.navigation)
 
 
 def instrument_finals(result: RunResult) -> list[InstrumentFinal]:

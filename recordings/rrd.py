@@ -180,12 +180,9 @@ def open_recording(
 
 def recording_name(properties: dict) -> str:
     """What the viewer lists the recording as: the input and the filter variant."""
-    props = properties
-    source = props.get("input", {})
+    source, filt = properties.get("input", {}), properties.get("filter")
     name = Path(source.get("file") or "run").name if isinstance(source, dict) else str(source)
-    variant = (
-        props.get("filter", {}).get("variant", "") if isinstance(props.get("filter"), dict) else ""
-    )
+    variant = filt.get("variant", "") if isinstance(filt, dict) else ""
     return f"{name}: {variant}" if variant else name
 
 

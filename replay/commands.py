@@ -300,11 +300,11 @@ def cmd_run(args) -> int:
         )
         config = FilterConfig.from_options(args, outages, args.seed)
         properties = _properties(parts[0][0], profile, config)
-        # The recording is written beside the filter and takes its covariance history chunk
-        # by chunk; the smoother needs that history whole and writes its own recording.
         if compiling is not None:
             with stages.stage("compiling the filter's kernels (first run only)", 1):
                 warmup.finish(compiling)
+        # The recording is written beside the filter and takes its covariance history chunk
+        # by chunk; the smoother needs that history whole and writes its own recording.
         recording = None
         if not args.smooth:
             recording = BackgroundRecording(out, config.layout, MEASUREMENTS, properties)
