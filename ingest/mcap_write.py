@@ -22,7 +22,7 @@ import json
 import struct
 import zlib
 from collections import deque
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,11 +104,41 @@ from ingest.mcap_schema import (
     seconds_to_ns,
 )
 
-__all__ = ["as_stored", "write_mcap"]
+__all__ = ["as_stored", "stored_angles", "stored_times", "write_mcap"]
 
 # --------------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _PerChunk:
+    """``convert(source)`` computed a chunk at a time (``self[start:stop]``), never whole: a
+    stream's log times in ns and its angles in degrees would otherwise be a second copy of it
+    in memory while the file is written (32 bytes per 100 Hz sample, 0.28 GB for 24 h).
+    ``convert`` is elementwise, so a chunk's values are those of the whole array's slice."""
+
+    convert: Callable[[NDArray], NDArray]
+    source: NDArray
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, rows: slice) -> NDArray:
+        return self.convert(self.source[rows])
+
+    def extremes(self) -> tuple[int, int]:
+        """(min, max) of the converted values, a block at a time."""
+        lows, highs = [], []
+        for start in range(0, len(self), _EXTREMES_BLOCK):
+            block = self[start : start + _EXTREMES_BLOCK]
+            lows.append(block.min())
+            highs.append(block.max())
+        return int(min(lows)), int(max(highs))
+
+
+#: rows converted at once by :meth:`_PerChunk.extremes`
+_EXTREMES_BLOCK = 1 << 20
 
 
 @dataclass
@@ -119,8 +149,8 @@ class _Topic:
     schema_name: str
     definition: str
     dtype: np.dtype
-    ns: NDArray[np.int64]
-    columns: dict[str, NDArray] = field(default_factory=dict)  # field -> (n, ...) source
+    ns: _PerChunk  # log times (int64 ns) from the stream's seconds
+    columns: dict[str, NDArray | _PerChunk] = field(default_factory=dict)  # field -> (n, ...)
     constants: dict[str, object] = field(default_factory=dict)  # field -> value for every row
     metadata: dict[str, str] = field(default_factory=dict)
     channel_id: int = 0
@@ -145,12 +175,16 @@ class _Topic:
         return rec
 
 
-def _times_ns(t: NDArray, what: str) -> NDArray[np.int64]:
+def _times_ns(t: NDArray, what: str) -> _PerChunk:
     """Log times in ns, after checking that the times fit an MCAP log time exactly."""
     t = np.asarray(t, dtype=np.float64)
     if t.size and not (np.all(np.isfinite(t)) and t.min() >= 0 and t.max() * NS_PER_S < MAX_NS):
         raise ValueError(f"{what} must be finite, in [0, 104 days) s: cannot write MCAP.")
-    return seconds_to_ns(t)
+    return _PerChunk(seconds_to_ns, t)
+
+
+def _degrees(what: str, value: NDArray, rows: int) -> _PerChunk:
+    return _PerChunk(np.degrees, _check_shape(what, value, (rows,)))
 
 
 def _check_shape(what: str, value: NDArray, shape: tuple[int, ...]) -> NDArray:
@@ -191,8 +225,8 @@ def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
                 zip(
                     _TRUTH_FIELDS,
                     (
-                        np.degrees(_check_shape("truth.lat", tru.lat, (m,))),
-                        np.degrees(_check_shape("truth.lon", tru.lon, (m,))),
+                        _degrees("truth.lat", tru.lat, m),
+                        _degrees("truth.lon", tru.lon, m),
                         _check_shape("truth.h", tru.h, (m,)),
                         *v_n.T,
                         *euler.T,
@@ -214,8 +248,8 @@ def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
             NAVSATFIX_DTYPE,
             gnss_ns,
             {
-                "latitude": np.degrees(_check_shape("gnss.lat", gnss.lat, (g,))),
-                "longitude": np.degrees(_check_shape("gnss.lon", gnss.lon, (g,))),
+                "latitude": _degrees("gnss.lat", gnss.lat, g),
+                "longitude": _degrees("gnss.lon", gnss.lon, g),
                 "altitude": _check_shape("gnss.h", gnss.h, (g,)),
                 "position_covariance": covariance,
             },
@@ -438,7 +472,7 @@ def _write_file(
     # The data section CRC is optional (0 = not computed), as with the mcap library's default.
     out.write(_record_bytes(DataEnd(data_section_crc=0)))
 
-    non_empty = [t.ns for t in topics if len(t.ns)]
+    extremes = [t.ns.extremes() for t in topics if len(t.ns)]
     statistics = Statistics(
         message_count=sum(counts.values()),
         schema_count=len(schemas),
@@ -446,8 +480,8 @@ def _write_file(
         attachment_count=0,
         metadata_count=len(metadata),
         chunk_count=len(chunk_indexes),
-        message_start_time=min((int(ns.min()) for ns in non_empty), default=0),
-        message_end_time=max((int(ns.max()) for ns in non_empty), default=0),
+        message_start_time=min((low for low, _ in extremes), default=0),
+        message_end_time=max((high for _, high in extremes), default=0),
         channel_message_counts=counts,
     )
     summary_start = out.tell()
@@ -518,7 +552,17 @@ def write_mcap(
         _write_file(out, topics, metadata, compression)
 
 
-def as_stored(streams: Streams) -> Streams:
+def stored_times(t: NDArray) -> NDArray:
+    """Times (s) as an MCAP keeps them: on the whole-nanosecond grid."""
+    return ns_to_seconds(seconds_to_ns(t))
+
+
+def stored_angles(x: NDArray) -> NDArray:
+    """Latitudes or longitudes (rad) as an MCAP keeps them: through degrees."""
+    return np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
+
+
+def as_stored(streams: Streams, stored: Collection[str] = ()) -> Streams:
     """The streams exactly as :func:`read_mcap` returns them after :func:`write_mcap`.
 
     An MCAP keeps latitudes and longitudes in degrees and times in whole nanoseconds, so the
@@ -530,6 +574,9 @@ def as_stored(streams: Streams) -> Streams:
     ----------
     streams : Streams
         Streams as ingest produced them.
+    stored : names of streams (``"imu"``, ``"truth"``) whose times and angles were made with
+        :func:`stored_times` and :func:`stored_angles` already (ingest's synthesis, block by
+        block): taken as they are, so that the long 100 Hz ones are not copied.
 
     Returns
     -------
@@ -543,37 +590,36 @@ def as_stored(streams: Streams) -> Streams:
         (new objects).
     """
 
-    def t(x: NDArray) -> NDArray:
-        return ns_to_seconds(seconds_to_ns(x))
-
-    def angle(x: NDArray) -> NDArray:
-        return np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
-
     def f8(x: NDArray) -> NDArray:
         # no copy where none is needed: for 11 h at 100 Hz a copy of the streams is ~0.55 GB
         return np.ascontiguousarray(x, dtype=np.float64)
 
-    imu, tru, gnss, baro = streams.imu, streams.truth, streams.gnss, streams.baro
+    imu, tru = streams.imu, streams.truth
+    t = f8 if "imu" in stored else stored_times
+    imu = ImuStream(t=t(imu.t), dt=f8(imu.dt), dtheta=f8(imu.dtheta), dvel=f8(imu.dvel))
+    t, angle = (f8, f8) if "truth" in stored else (stored_times, stored_angles)
+    truth = TruthStream(
+        t=t(tru.t),
+        lat=angle(tru.lat),
+        lon=angle(tru.lon),
+        h=f8(tru.h),
+        v_n=f8(tru.v_n),
+        euler=f8(tru.euler),
+    )
+    gnss, baro = streams.gnss, streams.baro
     return Streams(
-        imu=ImuStream(t=t(imu.t), dt=f8(imu.dt), dtheta=f8(imu.dtheta), dvel=f8(imu.dvel)),
-        truth=TruthStream(
-            t=t(tru.t),
-            lat=angle(tru.lat),
-            lon=angle(tru.lon),
-            h=f8(tru.h),
-            v_n=f8(tru.v_n),
-            euler=f8(tru.euler),
-        ),
+        imu=imu,
+        truth=truth,
         gnss=GnssStream(
-            t=t(gnss.t),
-            lat=angle(gnss.lat),
-            lon=angle(gnss.lon),
+            t=stored_times(gnss.t),
+            lat=stored_angles(gnss.lat),
+            lon=stored_angles(gnss.lon),
             h=f8(gnss.h),
             v_n=f8(gnss.v_n),
             sigma_pos=np.sqrt(f8(gnss.sigma_pos) ** 2),
             sigma_vel=f8(gnss.sigma_vel),
         ),
-        baro=BaroStream(t=t(baro.t), h=f8(baro.h), sigma=f8(baro.sigma)),
+        baro=BaroStream(t=stored_times(baro.t), h=f8(baro.h), sigma=f8(baro.sigma)),
         telemetry={name: f8(values) for name, values in streams.telemetry.items()},
         metadata={
             name: {str(key): json.loads(json.dumps(value)) for key, value in entry.items()}

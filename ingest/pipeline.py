@@ -22,7 +22,7 @@ from ingest.attitude import derive_attitude
 from ingest.cache import columns_digest
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, draw_errors
-from ingest.mcap_write import as_stored
+from ingest.mcap_write import as_stored, stored_angles, stored_times
 from ingest.reconstruction import Reconstruction, reconstruct
 from ingest.trajectory import FitSettings, Trajectory
 
@@ -115,10 +115,15 @@ class MotionGrid:
     dvel: NDArray
 
 
-def _epochs(traj: Trajectory, rate_hz: float) -> NDArray:
+def _steps(traj: Trajectory, rate_hz: float) -> int:
     t0, t1 = traj.span
-    steps = int(np.floor((t1 - t0) * rate_hz + 1e-6))
-    return t0 + np.arange(steps + 1) / rate_hz
+    return int(np.floor((t1 - t0) * rate_hz + 1e-6))
+
+
+def _epochs(traj: Trajectory, rate_hz: float, start: int, stop: int) -> NDArray:
+    """The epochs ``start .. stop - 1`` of the grid ``t0 + k / rate_hz`` (s): any block of
+    them equals the same slice of the whole grid, so the grid is never held whole."""
+    return traj.span[0] + np.arange(start, stop) / rate_hz
 
 
 def _blocks(steps: int) -> list[slice]:
@@ -128,31 +133,40 @@ def _blocks(steps: int) -> list[slice]:
     ]
 
 
-def _empty_truth(t: NDArray) -> TruthStream:
-    n = len(t)
+def _empty_truth(traj: Trajectory, rate_hz: float) -> TruthStream:
+    """The truth's arrays over the grid, its times already as an MCAP stores them
+    (:func:`ingest.mcap_write.stored_times`), the rest to be filled by :func:`_motion_block`."""
+    n = _steps(traj, rate_hz) + 1
+    t = np.empty(n)
+    for sl in _blocks(n):
+        t[sl] = stored_times(_epochs(traj, rate_hz, sl.start, sl.stop))
     lat, lon, h = (np.empty(n) for _ in range(3))
     return TruthStream(t=t, lat=lat, lon=lon, h=h, v_n=np.empty((n, 3)), euler=np.empty((n, 3)))
 
 
-def _motion_block(traj: Trajectory, truth: TruthStream, sl: slice) -> tuple[NDArray, NDArray]:
-    """Fill the truth of the steps ``sl`` (the last block also the end); their ideal
-    increments."""
+def _motion_block(
+    traj: Trajectory, rate_hz: float, truth: TruthStream, sl: slice
+) -> tuple[NDArray, NDArray]:
+    """Fill the truth of the steps ``sl`` (the last block also the end), its angles as an MCAP
+    stores them (:func:`ingest.mcap_write.stored_angles`); their ideal increments."""
     steps = len(truth.t) - 1
-    grid = truth.t[sl.start : sl.stop + 1]
+    grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
     nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
     end = sl.stop if sl.stop < steps else steps + 1
-    truth.lat[sl.start : end], truth.lon[sl.start : end], truth.h[sl.start : end] = nav[:, :3].T
+    truth.lat[sl.start : end] = stored_angles(nav[:, 0])
+    truth.lon[sl.start : end] = stored_angles(nav[:, 1])
+    truth.h[sl.start : end] = nav[:, 2]
     truth.v_n[sl.start : end], truth.euler[sl.start : end] = nav[:, 3:6], nav[:, 6:9]
     return traj.increments(grid)
 
 
 def motion_grid(traj: Trajectory, rate_hz: float) -> MotionGrid:
     """Truth and ideal increments at ``rate_hz``, the same blocks as :func:`synthesise`."""
-    truth = _empty_truth(_epochs(traj, rate_hz))
+    truth = _empty_truth(traj, rate_hz)
     steps = len(truth.t) - 1
     dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
     for sl in _blocks(steps):
-        dtheta[sl], dvel[sl] = _motion_block(traj, truth, sl)
+        dtheta[sl], dvel[sl] = _motion_block(traj, rate_hz, truth, sl)
     return MotionGrid(truth, dtheta, dvel)
 
 
@@ -164,31 +178,33 @@ def synthesise(
     stages: Stages | None = None,
     motion: MotionGrid | None = None,
 ) -> tuple[TruthStream, ImuStream, dict[str, NDArray], np.random.Generator]:
-    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block.
+    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block,
+    in the form an MCAP stores them (:func:`ingest.mcap_write.as_stored`).
 
     ``motion`` (:func:`motion_grid` of ``traj`` at ``rate_hz``) gives the truth and the ideal
     increments already computed: the same streams, the truth's arrays shared with it. Without
     it each block's motion is computed, used and dropped (no more memory than the streams)."""
-    t = _epochs(traj, rate_hz) if motion is None else motion.truth.t
-    steps = len(t) - 1
     rng_errors, rng_noise, rng_gnss = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
     )
     errors = draw_errors(profile, rng_errors)
     sim = ImuSimulator(profile, errors, rng_noise)
-    truth = _empty_truth(t) if motion is None else motion.truth
-    dtheta, dvel, dt = np.empty((steps, 3)), np.empty((steps, 3)), np.diff(t)
+    truth = _empty_truth(traj, rate_hz) if motion is None else motion.truth
+    steps = len(truth.t) - 1
+    dtheta, dvel, dt = np.empty((steps, 3)), np.empty((steps, 3)), np.empty(steps)
     blocks = _blocks(steps)
     stages = stages or Stages(quiet=True)
     with stages.stage("IMU synthesis", len(blocks)) as advance:
         for sl in blocks:  # the noise is drawn block by block: the same blocks for every flight
+            # the steps' lengths from the grid itself, not from its stored (ns) times
+            dt[sl] = np.diff(_epochs(traj, rate_hz, sl.start, sl.stop + 1))
             if motion is None:
-                ideal_th, ideal_dv = _motion_block(traj, truth, sl)
+                ideal_th, ideal_dv = _motion_block(traj, rate_hz, truth, sl)
             else:
                 ideal_th, ideal_dv = motion.dtheta[sl], motion.dvel[sl]
             dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, dt[sl])
             advance()
-    imu = ImuStream(t=t[1:], dt=dt, dtheta=dtheta, dvel=dvel)
+    imu = ImuStream(t=truth.t[1:], dt=dt, dtheta=dtheta, dvel=dvel)
     return truth, imu, errors, rng_gnss
 
 
@@ -268,7 +284,7 @@ def build_streams(
         imu=imu, truth=truth, gnss=gnss, baro=baro, telemetry=tel.rows, metadata=metadata
     )
     # exactly what the MCAP gives back, so a run on fresh streams equals one on a reused file
-    return as_stored(streams), report
+    return as_stored(streams, stored=("imu", "truth")), report
 
 
 @dataclass
