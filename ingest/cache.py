@@ -22,7 +22,7 @@ from pathlib import Path
 
 from foundation.input_files import read_bytes
 from fusion.streams import Streams
-from ingest.segments import split_streams
+from ingest.segments import part_metadata, split_streams
 
 #: bytes the user cache folder may hold before its oldest entries go (env REPLAY_CACHE_MAX_GB)
 CACHE_CAP_BYTES = int(float(os.environ.get("REPLAY_CACHE_MAX_GB", "5")) * 1e9)
@@ -109,11 +109,17 @@ def lookup(path: Path, key: str) -> list[Streams] | None:
     """The streams of every segment of the entry at ``path`` if it reads back whole and every
     segment carries ``key``; else None (to be rebuilt)."""
     from foundation.errors import InputError
-    from ingest.mcap_read import read_mcap
+    from ingest.mcap_read import read_mcap, read_metadata
 
     if not path.exists():
         return None
     try:
+        # a stale entry is told from its metadata alone, without reading its messages
+        if any(
+            part.get("run", {}).get("cache_key") != key
+            for part in part_metadata(read_metadata(path))
+        ):
+            return None
         parts = split_streams(read_mcap(path))
     except InputError:  # truncated, damaged or not ours
         return None

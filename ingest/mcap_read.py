@@ -19,8 +19,9 @@ import os
 import re
 import struct
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TypeVar
 
 import lz4.frame
 import numpy as np
@@ -80,6 +81,8 @@ from ingest.mcap_schema import (
     TRUTH_SCHEMA,
     _telemetry_dtype,
 )
+
+_T = TypeVar("_T")
 
 __all__ = ["read_mcap"]
 
@@ -394,7 +397,23 @@ def read_mcap(path: str | Path) -> Streams:
         If the file cannot be opened, is not MCAP, is truncated or damaged, or was not
         written by this version of ``replay ingest``.
     """
-    path = Path(path)
+    return _reading(Path(path), _read)
+
+
+def read_metadata(path: str | Path) -> dict[str, dict]:
+    """Only the metadata records of an MCAP written by :func:`write_mcap` (name -> values),
+    through its summary's index, without the messages: what a cache lookup needs to know
+    before reading a whole file. Raises InputError as :func:`read_mcap` does."""
+
+    def metadata(reader: _Reader) -> dict[str, dict]:
+        reader.channels(reader.summary())
+        return _metadata(reader)
+
+    return _reading(Path(path), metadata)
+
+
+def _reading(path: Path, read: Callable[[_Reader], _T]) -> _T:
+    """``read`` on the open file, every failure as an InputError naming it."""
     try:
         f = open(path, "rb")  # closed by the with below
     except OSError as exc:
@@ -406,11 +425,18 @@ def read_mcap(path: str | Path) -> Streams:
     with f:
         reader = _Reader(path, f, os.fstat(f.fileno()).st_size)
         try:
-            return _read(reader)
+            return read(reader)
         except InputError:
             raise
         except _DAMAGE as exc:
             raise reader.fail(f"the MCAP file is damaged ({type(exc).__name__}: {exc}).") from None
+
+
+def _metadata(reader: _Reader) -> dict[str, dict]:
+    return {
+        record.name: {k: json.loads(v) for k, v in record.metadata.items()}
+        for record in reader.mcap.iter_metadata()
+    }
 
 
 def _read(reader: _Reader) -> Streams:
@@ -455,9 +481,7 @@ def _read(reader: _Reader) -> Streams:
         values = tele["values"]
         telemetry = {c: np.ascontiguousarray(values[:, i]) for i, c in enumerate(columns)}
 
-    metadata = {}
-    for record in reader.mcap.iter_metadata():
-        metadata[record.name] = {k: json.loads(v) for k, v in record.metadata.items()}
+    metadata = _metadata(reader)
 
     sigma_pos_enu = np.sqrt(fix.arrays["covariance"][:, COVARIANCE_DIAGONAL])
     return Streams(

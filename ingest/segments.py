@@ -180,6 +180,13 @@ def _cut(stream, sl: slice):
     return type(stream)(**{f.name: getattr(stream, f.name)[sl] for f in dataclasses.fields(stream)})
 
 
+def part_metadata(metadata: dict) -> list[dict]:
+    """The metadata of each segment of an MCAP's ``metadata``, as :func:`split_streams` gives
+    the segments (one part for a record that was not split)."""
+    listing = metadata.get("segments", {}).get("parts")
+    return [part["metadata"] for part in listing] if listing else [metadata]
+
+
 def split_streams(streams: Streams) -> list[Streams]:
     """The segments of streams joined by :func:`join_streams` (read back from one MCAP), in
     time order; streams of a single segment as a list of one."""

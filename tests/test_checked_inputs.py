@@ -219,6 +219,24 @@ def test_cache_reuses_only_unchanged_data(own_flight, tmp_path) -> None:
 
 
 @pytest.mark.slow
+def test_a_stale_entry_is_told_from_its_metadata(own_flight, monkeypatch) -> None:
+    """An entry of another key is refused without reading its messages (0.4 s for il96);
+    the entry of this key still reads whole and checked."""
+    parts, _ = _run_ingest(own_flight)
+    mcap = own_flight.with_name("short-navigation-seed0.mcap")
+    key = parts[0][0].metadata["run"]["cache_key"]
+    import ingest.mcap_read
+
+    read_whole = ingest.mcap_read.read_mcap
+    calls = []
+    monkeypatch.setattr(ingest.mcap_read, "read_mcap", lambda p: calls.append(p) or read_whole(p))
+    assert cache.lookup(mcap, "0" * 64) is None and calls == []
+    found = cache.lookup(mcap, key)
+    assert calls == [mcap] and (found[0].imu.dvel == parts[0][0].imu.dvel).all()
+    assert read_mcap(mcap).metadata == ingest.mcap_read.read_metadata(mcap)
+
+
+@pytest.mark.slow
 def test_an_edited_profile_never_reuses_old_data(own_flight, tmp_path) -> None:
     """Once keyed by the profile's name: an edit was served the data of the old profile."""
     text = Path(load_profile("navigation").source).read_text()
