@@ -81,11 +81,15 @@ class ImuSimulator:
             ("accel", dvel, self._e_accel, self.errors["accel_bias"]),
         ):
             triad: Triad = getattr(self.profile, kind)
-            meas = inc + inc @ e_mat.T + bias[None, :] * dt[:, None]
+            # inc + inc E^T + D dt, in place (the sums and products of the textbook form, so
+            # the same numbers, without its temporaries: this runs for every seed of a sweep)
+            meas = inc @ e_mat.T
+            meas += inc
+            meas += np.multiply.outer(dt, bias)
             if triad.random_walk > 0.0:
-                meas += self.rng.normal(0.0, 1.0, inc.shape) * (
-                    triad.random_walk * np.sqrt(dt)[:, None]
-                )
+                noise = self.rng.normal(0.0, 1.0, inc.shape)
+                noise *= (triad.random_walk * np.sqrt(dt))[:, None]
+                meas += noise
             if triad.bias_instability > 0.0:
                 meas += self._instability(kind, triad, dt) * dt[:, None]
             out.append(_quantise(meas, triad.quantisation, self._carry[kind]))
