@@ -26,8 +26,10 @@ from numpy.typing import NDArray
 from fusion import earth
 from fusion.rotation import euler2mat, mat2euler
 
-_radii = numba.njit(cache=True)(earth.principal_radii)
-_gravity = numba.njit(cache=True)(earth.normal_gravity)
+# inlined, so that the compiler computes sin(lat) once for the radii, the rates and gravity
+# of a point: the strapdown 0.30-0.36 -> 0.28 s over il96 (best of 3, 4 pairs), bit-identical
+_radii = numba.njit(cache=True, inline="always")(earth.principal_radii)
+_gravity = numba.njit(cache=True, inline="always")(earth.normal_gravity)
 _RATE = earth.RATE
 
 
