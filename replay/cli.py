@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import atexit
+import contextlib
 import importlib
+import os
 import sys
+import threading
 import traceback
 from pathlib import Path
 
@@ -179,5 +183,20 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``replay`` command: :func:`main`, then the process ends without Python's teardown
+    of every module and object of the run (0.25-0.35 s after ``replay run il96.csv``; every
+    output is closed by then). The exit handlers still run and the streams are flushed; a
+    command that left a thread running exits the usual way, which waits for it."""
+    code = main()
+    if threading.active_count() > 1:
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError):  # a closed pipe (| head): nothing left to say
+            stream.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

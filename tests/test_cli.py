@@ -55,3 +55,19 @@ def test_run_records_and_reports(synthetic_csv, tmp_path, capsys) -> None:
     stamp = mcap.stat().st_mtime_ns
     assert main(args + ["--quiet", "--force"]) == 0
     assert mcap.stat().st_mtime_ns == stamp
+
+
+def test_the_command_exits_with_its_code_and_every_line() -> None:
+    """``replay`` ends the process without Python's teardown (:func:`replay.cli.entry`): the
+    exit code and what was written to a pipe (block-buffered) still get out."""
+    import os
+    import subprocess
+    import sys
+
+    fake = (
+        "import replay.cli as c; c.main = lambda: print('summary' * 1000, end='') or 3; c.entry()"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a buffered pipe
+    run = [sys.executable, "-c", fake]
+    done = subprocess.run(run, capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 3 and done.stdout == "summary" * 1000, done.stderr
