@@ -148,7 +148,7 @@ HANDLERS = {
 #: the packages whose numba kernels are compiled on first use and cached beside the code
 KERNEL_PACKAGES = ("fusion", "ingest")
 #: measured on a fresh install of this machine kind (README), for the notice
-FIRST_COMPILE_S = 40
+FIRST_COMPILE_S = 30
 
 
 def compile_notice(quiet: bool) -> None:
