@@ -7,6 +7,7 @@ import atexit
 import contextlib
 import importlib
 import os
+import re
 import sys
 import threading
 import traceback
@@ -164,8 +165,25 @@ def compile_notice(quiet: bool) -> None:
     )
 
 
+#: a value that argparse would take for an option because of its leading minus: -5s, -.5
+_NEGATIVE_VALUE = re.compile(r"-\.?\d")
+
+
+def _negative_values_joined(argv: list[str]) -> list[str]:
+    """``--outage -5s`` as ``--outage=-5s``: argparse reads a value that starts with a minus
+    and is not a bare number as another option ("expected one argument"), so the option's own
+    check never said what is wrong with it."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE_VALUE.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_negative_values_joined(sys.argv[1:] if argv is None else argv))
     terminate_as_interrupt()
     module, name = HANDLERS[args.command]
     try:

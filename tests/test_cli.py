@@ -42,6 +42,14 @@ def test_unknown_profile_and_bad_duration(synthetic_csv, capsys) -> None:
     assert "duration" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", ["-5s", "-.5h", "-100"])
+def test_a_negative_value_is_the_options_own_error(synthetic_csv, capsys, value) -> None:
+    """Once argparse's "expected one argument" for --outage -5s (a value with a minus)."""
+    assert main(["run", str(synthetic_csv), "--outage", value, "--quiet", "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "option --outage" in err and f"'{value}' is outside the valid range" in err
+
+
 @pytest.mark.slow
 def test_run_records_and_reports(synthetic_csv, tmp_path, capsys) -> None:
     out = tmp_path / "run.rrd"
