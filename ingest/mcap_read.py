@@ -4,11 +4,11 @@
 How values come back from :func:`read_mcap`: exactly as :func:`as_stored` computes them, bit
 for bit. IMU increments, dt, heights, velocities, attitude angles, sigmas, telemetry values and
 metadata (JSON values) come back unchanged. Latitudes and longitudes are stored in degrees (what
-every viewer expects, and what NavSatFix prescribes) and come back within 1 ulp of the radians
-written (1e-16 rad, under a nanometre). Times are unchanged when they are whole nanoseconds
-(``t == ns_to_seconds(seconds_to_ns(t))``), otherwise within half a nanosecond; equal times stay
-equal, so ``imu.t[k] == truth.t[k + 1]`` survives. Telemetry rows are stamped with the
-``telemetry_t`` given to :func:`write_mcap`, or 0 without it.
+every viewer expects, and what NavSatFix prescribes) and come back within 2 ulp of the radians
+written (1e-16 rad, under a nanometre; :func:`ingest.mcap_write.stored_angles`). Times are
+unchanged when they are whole nanoseconds (``t == ns_to_seconds(seconds_to_ns(t))``), otherwise
+within half a nanosecond; equal times stay equal, so ``imu.t[k] == truth.t[k + 1]`` survives.
+Telemetry rows are stamped with the ``telemetry_t`` given to :func:`write_mcap`, or 0 without it.
 """
 
 from __future__ import annotations

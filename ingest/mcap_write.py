@@ -184,7 +184,7 @@ def _times_ns(t: NDArray, what: str) -> _PerChunk:
 
 
 def _degrees(what: str, value: NDArray, rows: int) -> _PerChunk:
-    return _PerChunk(np.degrees, _check_shape(what, value, (rows,)))
+    return _PerChunk(_stored_degrees, _check_shape(what, value, (rows,)))
 
 
 def _check_shape(what: str, value: NDArray, shape: tuple[int, ...]) -> NDArray:
@@ -557,16 +557,42 @@ def stored_times(t: NDArray) -> NDArray:
     return ns_to_seconds(seconds_to_ns(t))
 
 
+#: degree round trips after which every angle tried was a fixed point (two; 5 M random
+#: angles and every latitude and longitude of il96 checked)
+_ROUND_TRIPS = 4
+
+
 def stored_angles(x: NDArray) -> NDArray:
-    """Latitudes or longitudes (rad) as an MCAP keeps them: through degrees."""
-    return np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
+    """Latitudes or longitudes (rad) as an MCAP keeps them: radians that are their own round
+    trip through degrees, within 2 ulp of ``x``.
+
+    The file holds ``degrees(y)`` and reading it gives ``radians(degrees(y))``, which is ``y``
+    only if ``y`` is a fixed point of the round trip. One round trip from ``x`` leaves about
+    one value in six short of one (by 1 ulp), a second reaches it; so the round trip is
+    repeated until it changes nothing, and what a run works on is what a read gives back."""
+    y = np.radians(np.degrees(np.asarray(x, dtype=np.float64)))
+    for _ in range(_ROUND_TRIPS):
+        again = np.radians(np.degrees(y))
+        if np.array_equal(again, y, equal_nan=True):
+            return y
+        y = again
+    raise ArithmeticError(f"angles not settled by {_ROUND_TRIPS} degree round trips")
+
+
+def _stored_degrees(x: NDArray) -> NDArray:
+    """What the file holds for angles ``x`` (rad): the degrees of their stored form."""
+    degrees = np.degrees(x)
+    if np.array_equal(np.radians(degrees), x, equal_nan=True):  # stored already (ingest's)
+        return degrees
+    return np.degrees(stored_angles(x))
 
 
 def as_stored(streams: Streams, stored: Collection[str] = ()) -> Streams:
     """The streams exactly as :func:`read_mcap` returns them after :func:`write_mcap`.
 
     An MCAP keeps latitudes and longitudes in degrees and times in whole nanoseconds, so the
-    round trip changes a latitude by at most 1 ulp and an off-grid time by at most 0.5 ns.
+    round trip changes a latitude by at most 2 ulp (:func:`stored_angles`) and an off-grid
+    time by at most 0.5 ns.
     Working on ``as_stored(streams)`` right after ingest makes a run on fresh streams and a
     run on the same streams read back from their MCAP bit-identical.
 

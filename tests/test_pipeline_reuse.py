@@ -63,26 +63,15 @@ def test_kept_motion_gives_the_streams_of_a_fresh_ingest(bundled_segment, monkey
 
 def test_ingest_streams_are_those_its_mcap_reads_back(bundled_segment, tmp_path, monkeypatch):
     """The synthesis makes the truth's times and angles in stored form block by block (not
-    converted afterwards): what the file gives back, and ``imu.t`` is the truth's times from
-    the second on.
-
-    Latitudes and longitudes only to 1 ulp: the file holds the degrees of the stored form,
-    ``degrees(radians(degrees(x)))``, and reading it back is one more round trip, which moves
-    about one value in six by 1 ulp (a known limitation, README "Known limits")."""
+    converted afterwards): exactly what the file gives back, latitudes and longitudes too
+    (once 1 ulp apart in one value of six: the stored form was one degree round trip, not
+    its fixed point), and ``imu.t`` is the truth's times from the second on."""
     from ingest.mcap_read import read_mcap
 
     monkeypatch.setattr(pipeline, "BLOCK_STEPS", 7000)  # several blocks on a short flight
     fresh, _ = pipeline.ingest(bundled_segment(2000, 2250), tmp_path / "seg.mcap", seed=2)
     back = read_mcap(tmp_path / "seg.mcap")
-    for part in ("truth", "gnss"):
-        for angle in ("lat", "lon"):
-            a, b = getattr(getattr(fresh, part), angle), getattr(getattr(back, part), angle)
-            np.testing.assert_array_max_ulp(a, b, maxulp=1)
-            _assert_same(np.radians(np.degrees(a)), b, f"{part}.{angle} read back")
     for part in ("imu", "truth", "gnss", "baro"):
-        stream, other = getattr(fresh, part), getattr(back, part)
-        for f in dataclasses.fields(stream):
-            if f.name not in ("lat", "lon"):
-                _assert_same(getattr(stream, f.name), getattr(other, f.name), f"{part}.{f.name}")
+        _assert_same(getattr(fresh, part), getattr(back, part), part)
     assert np.array_equal(fresh.imu.t, fresh.truth.t[1:])
     assert len(fresh.imu.t) > 3 * 7000
