@@ -592,9 +592,8 @@ def as_stored(streams: Streams, stored: Collection[str] = ()) -> Streams:
 
     An MCAP keeps latitudes and longitudes in degrees and times in whole nanoseconds, so the
     round trip changes a latitude by at most 2 ulp (:func:`stored_angles`) and an off-grid
-    time by at most 0.5 ns.
-    Working on ``as_stored(streams)`` right after ingest makes a run on fresh streams and a
-    run on the same streams read back from their MCAP bit-identical.
+    time by at most 0.5 ns. Working on ``as_stored(streams)`` right after ingest makes a run on
+    fresh streams and a run on the same streams read back from their MCAP bit-identical.
 
     Parameters
     ----------
@@ -608,7 +607,8 @@ def as_stored(streams: Streams, stored: Collection[str] = ()) -> Streams:
     -------
     Streams
         New stream objects. Times (on the nanosecond grid), latitudes and longitudes (through
-        degrees) and the GNSS position sigmas (through variances) are new arrays; every other
+        degrees; of the streams named in ``stored``, the input's own arrays) and the GNSS
+        position sigmas (through variances) are new arrays; every other
         array -- IMU dt and increments, heights, velocities, attitude, the other sigmas and
         the telemetry columns -- is the input's own array when it is already C-contiguous
         float64 (the values would not change), otherwise a float64 copy. So the result

@@ -174,9 +174,12 @@ def _negative_values_joined(argv: list[str]) -> list[str]:
     and is not a bare number as another option ("expected one argument"), so the option's own
     check never said what is wrong with it."""
     out: list[str] = []
-    for token in argv:
-        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE_VALUE.match(token):
-            out[-1] = f"{out[-1]}={token}"
+    for k, token in enumerate(argv):
+        if token == "--":  # the end of the options: the rest is taken as it is
+            return out + argv[k:]
+        option = out[-1] if out else ""
+        if option.startswith("--") and "=" not in option and _NEGATIVE_VALUE.match(token):
+            out[-1] = f"{option}={token}"
         else:
             out.append(token)
     return out
