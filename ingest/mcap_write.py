@@ -127,18 +127,12 @@ class _PerChunk:
     def __getitem__(self, rows: slice) -> NDArray:
         return self.convert(self.source[rows])
 
-    def extremes(self) -> tuple[int, int]:
-        """(min, max) of the converted values, a block at a time."""
-        lows, highs = [], []
-        for start in range(0, len(self), _EXTREMES_BLOCK):
-            block = self[start : start + _EXTREMES_BLOCK]
-            lows.append(block.min())
-            highs.append(block.max())
-        return int(min(lows)), int(max(highs))
-
-
-#: rows converted at once by :meth:`_PerChunk.extremes`
-_EXTREMES_BLOCK = 1 << 20
+    def extremes(self, rows: slice = slice(None)) -> tuple[int, int]:
+        """(min, max) of the converted log times of ``rows``: the conversion of the source's
+        own, since seconds to nanoseconds (``rint(t * 1e9)``) never reverses an order."""
+        part = self.source[rows]
+        low, high = self.convert(np.array([part.min(), part.max()]))
+        return int(low), int(high)
 
 
 @dataclass
@@ -430,7 +424,7 @@ def _write_file(
         per_chunk = max(1, CHUNK_TARGET_BYTES // topic.dtype.itemsize)
         for start in range(0, len(topic.ns), per_chunk):
             stop = min(start + per_chunk, len(topic.ns))
-            plan.append((int(topic.ns[start:stop].min()), order, start, stop))
+            plan.append((topic.ns.extremes(slice(start, stop))[0], order, start, stop))
     plan.sort()
 
     chunk_indexes = []
