@@ -145,12 +145,12 @@ def _empty_truth(traj: Trajectory, rate_hz: float) -> TruthStream:
 
 
 def _motion_block(
-    traj: Trajectory, rate_hz: float, truth: TruthStream, sl: slice
+    traj: Trajectory, truth: TruthStream, sl: slice, grid: NDArray
 ) -> tuple[NDArray, NDArray]:
     """Fill the truth of the steps ``sl`` (the last block also the end), its angles as an MCAP
-    stores them (:func:`ingest.mcap_write.stored_angles`); their ideal increments."""
+    stores them (:func:`ingest.mcap_write.stored_angles`); their ideal increments. ``grid``:
+    the epochs ``sl.start .. sl.stop`` (:func:`_epochs`)."""
     steps = len(truth.t) - 1
-    grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
     nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
     end = sl.stop if sl.stop < steps else steps + 1
     truth.lat[sl.start : end] = stored_angles(nav[:, 0])
@@ -166,7 +166,8 @@ def motion_grid(traj: Trajectory, rate_hz: float) -> MotionGrid:
     steps = len(truth.t) - 1
     dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
     for sl in _blocks(steps):
-        dtheta[sl], dvel[sl] = _motion_block(traj, rate_hz, truth, sl)
+        grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
+        dtheta[sl], dvel[sl] = _motion_block(traj, truth, sl, grid)
     return MotionGrid(truth, dtheta, dvel)
 
 
@@ -196,10 +197,10 @@ def synthesise(
     stages = stages or Stages(quiet=True)
     with stages.stage("IMU synthesis", len(blocks)) as advance:
         for sl in blocks:  # the noise is drawn block by block: the same blocks for every flight
-            # the steps' lengths from the grid itself, not from its stored (ns) times
-            dt[sl] = np.diff(_epochs(traj, rate_hz, sl.start, sl.stop + 1))
+            grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
+            dt[sl] = np.diff(grid)  # from the grid itself, not from its stored (ns) times
             if motion is None:
-                ideal_th, ideal_dv = _motion_block(traj, rate_hz, truth, sl)
+                ideal_th, ideal_dv = _motion_block(traj, truth, sl, grid)
             else:
                 ideal_th, ideal_dv = motion.dtheta[sl], motion.dvel[sl]
             dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, dt[sl])
