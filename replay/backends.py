@@ -13,7 +13,8 @@ import concurrent.futures as cf
 import os
 from collections.abc import Callable
 
-from replay.runs import Task, execute, failed_row
+from replay.runs import Task, execute, failed_row, prepare_worker
+from replay.startup import skip_scipy_docstring_notes
 
 SINGLE_THREAD_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -55,15 +56,16 @@ class Backend:
     def cancel(self, pending: set) -> None:
         pass
 
-    def close(self) -> None:
-        pass
+    def close(self, wait: bool = True) -> None:
+        """End the backend; ``wait=False``: without waiting for what runs (nothing is lost)."""
 
     def describe(self) -> str:
         return "this process"
 
 
 class LocalBackend(Backend):
-    """A process pool on this machine (spawned workers, one BLAS thread each)."""
+    """A process pool on this machine (spawned workers, one BLAS thread each). The workers
+    start, and import what the tasks need, as soon as the backend is made."""
 
     def __init__(self, workers: int) -> None:
         import multiprocessing
@@ -72,8 +74,13 @@ class LocalBackend(Backend):
         self._saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
         os.environ.update(SINGLE_THREAD_ENV)  # inherited by the workers when they spawn
         self._pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=skip_scipy_docstring_notes,
         )
+        # one submission spawns one worker while none is idle: one each, started now
+        for _ in range(workers):
+            self._pool.submit(prepare_worker)
 
     def submit(self, task: Task, telemetry):
         return self._pool.submit(execute, task, telemetry)
@@ -86,8 +93,8 @@ class LocalBackend(Backend):
         for fut in pending:
             fut.cancel()
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, wait: bool = True) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=True)
         for k, v in self._saved.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -133,7 +140,7 @@ class DaskBackend(Backend):
     def cancel(self, pending: set) -> None:
         self.client.cancel(list(pending))
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()

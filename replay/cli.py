@@ -17,6 +17,7 @@ from foundation.atomic import terminate_as_interrupt
 from foundation.errors import InputError
 from replay import __version__, options
 from replay.options import FILTER_OPTIONS
+from replay.startup import skip_scipy_docstring_notes
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -189,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(_negative_values_joined(sys.argv[1:] if argv is None else argv))
     terminate_as_interrupt()
     module, name = HANDLERS[args.command]
+    skip_scipy_docstring_notes()
     try:
         handler = getattr(importlib.import_module(module), name)
         if args.command not in ("report", "cache", "export"):

@@ -219,10 +219,6 @@ def _single_outage(args) -> tuple[float, float | None]:
 
 
 def cmd_compare(args) -> int:
-    from foundation.progress import console
-    from ingest.telemetry import read_telemetry
-    from recordings.studies import write_compare_recording
-
     source = Path(args.input)
     if source.suffix.lower() == ".mcap":
         raise InputError(
@@ -246,15 +242,25 @@ def cmd_compare(args) -> int:
     defaults = replace(configs[0], label="", states=33, tuning="theoretical")
     for path in args.config:
         configs += read_config_file(path, defaults)
-    tel = read_telemetry(source, args.columns, aircraft=args.aircraft)
-    p = plan(tel, configs, list(range(args.seed, args.seed + args.runs)))
+    # the workers start (and import) while this process reads the telemetry
     backend = make_backend(args.jobs, args.scheduler)
+    try:
+        from ingest.telemetry import read_telemetry
+
+        tel = read_telemetry(source, args.columns, aircraft=args.aircraft)
+        p = plan(tel, configs, list(range(args.seed, args.seed + args.runs)))
+    except BaseException:
+        backend.close(wait=False)  # the error now, not after the workers' start-up
+        raise
     t0 = time.perf_counter()
     try:
         rows = run_compare(p, backend, quiet=args.quiet)
     finally:
         backend.close()
     wall = time.perf_counter() - t0
+    from foundation.progress import console
+    from recordings.compare import write_compare_recording
+
     write_csv(csv_out, rows)
     write_compare_recording(rrd_out, rows, p.labels, markdown_table(rows, p.labels))
     mismatch = f", data from {data_imu}" if data_imu != args.imu else ""

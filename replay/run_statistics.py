@@ -77,11 +77,17 @@ def _p_value(p: float) -> str:
     return "<0.001" if p < 0.001 else f"{p:.3f}"
 
 
+def sign_test_p(wins: int, n: int) -> float:
+    """Exact two-sided sign test: the probability, with each of ``n`` paired runs equally likely
+    to go either way, of a split at least as uneven as ``wins`` of ``n`` (``binomtest(wins, n,
+    0.5)``, written out in integers: importing ``scipy.stats`` for it cost compare 0.35 s)."""
+    tail = sum(math.comb(n, k) for k in range(min(wins, n - wins) + 1))
+    return min(1.0, 2 * tail / 2**n)
+
+
 def paired_table(rows: list[dict], pairs=CLAIM_PAIRS):
     """Challenger against baseline on the same data, seed by seed: runs where its error at the
     outage end is smaller, the median and geometric-mean ratio, and a two-sided sign test."""
-    from scipy.stats import binomtest
-
     from foundation.progress import table
 
     labels = {r["label"] for r in rows}
@@ -101,7 +107,7 @@ def paired_table(rows: list[dict], pairs=CLAIM_PAIRS):
                 f"{wins}/{len(ratio)}",
                 f"{np.median(ratio):.2f}",
                 f"{np.exp(np.mean(np.log(ratio))):.2f}",
-                _p_value(binomtest(wins, len(ratio)).pvalue),
+                _p_value(sign_test_p(wins, len(ratio))),
             ]
         )
     cols = ["radial error at the outage end", "better", "median ratio", "geo-mean ratio", "p"]

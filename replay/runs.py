@@ -119,6 +119,15 @@ class Task:
         return f"replay-task-{digest[:24]}"
 
 
+def prepare_worker() -> None:
+    """Import what :func:`execute` runs, ahead: a local pool's workers do it while the main
+    process is still reading the telemetry and planning the runs (its own start-up), instead
+    of at their first task."""
+    import fusion.filter  # noqa: F401
+    import fusion.summary  # noqa: F401
+    import ingest.pipeline  # noqa: F401
+
+
 def execute(task: Task, telemetry) -> list[dict]:
     """Ingest the task's data and run its configurations; one row per run, never raises."""
     from ingest.pipeline import build_streams

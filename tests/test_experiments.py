@@ -238,3 +238,15 @@ def test_compare_smooth_fills_the_smoother_columns(synthetic_csv, tmp_path) -> N
     for r in rows:
         assert all(np.isfinite(float(r[c])) for c in [*SMOOTH_FIGURES, "smooth_nees_mean"])
         assert float(r["smooth_radial_end_m"]) < float(r["radial_end_m"])
+
+
+def test_sign_test_equals_scipys_binomtest() -> None:
+    from scipy.stats import binomtest
+
+    from replay.run_statistics import sign_test_p
+
+    for n in range(1, 61):
+        for wins in range(n + 1):
+            assert sign_test_p(wins, n) == pytest.approx(binomtest(wins, n).pvalue, rel=1e-12)
+    assert sign_test_p(2, 20) == 2 * (1 + 20 + 190) / 2**20  # C(20, 0..2), both tails
+    assert sign_test_p(10, 20) == 1.0
