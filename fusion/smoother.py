@@ -61,6 +61,9 @@ from fusion.result import NavSeries, RunResult
 from fusion.rotation import wrap_pi
 from fusion.states import Layout
 
+#: steps whose gains are computed at once (memory: a few times GAIN_CHUNK n^2 doubles)
+GAIN_CHUNK = 512
+
 
 @dataclass
 class Smoothed:
@@ -149,19 +152,23 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
     phi, p_prior, p_post = result.transition["phi"], result.transition["p_prior"], f.covariance
     s_len, n = f.estimate.shape
     u = _update_increments(result, open_loop)
-    c = gains(p_post[:-1], phi[1:], p_prior[1:]) if s_len > 1 else np.zeros((0, n, n))
     dx = np.zeros((s_len, n))
     ps = np.empty_like(p_post)
     for first, end in segment_bounds(result):
         # each segment's filter starts afresh: nothing passes back across its first step
         ps[end - 1] = p_post[end - 1]
         d, p_next = np.zeros(n), p_post[end - 1]
-        for k in range(end - 2, first - 1, -1):
-            ck = c[k]
-            d = ck @ (d + u[k + 1])
-            p_next = p_post[k] + ck @ (p_next - p_prior[k + 1]) @ ck.T
-            p_next = 0.5 * (p_next + p_next.T)
-            dx[k], ps[k] = d, p_next
+        # the gains of GAIN_CHUNK steps at a time, backwards: their batched solve makes
+        # several (K, n, n) temporaries, which for the whole run were the peak (il96: 0.4 GB)
+        for stop in range(end - 1, first, -GAIN_CHUNK):
+            start = max(first, stop - GAIN_CHUNK)
+            c = gains(p_post[start:stop], phi[start + 1 : stop + 1], p_prior[start + 1 : stop + 1])
+            for k in range(stop - 1, start - 1, -1):
+                ck = c[k - start]
+                d = ck @ (d + u[k + 1])
+                p_next = p_post[k] + ck @ (p_next - p_prior[k + 1]) @ ck.T
+                p_next = 0.5 * (p_next + p_next.T)
+                dx[k], ps[k] = d, p_next
     sigma = np.sqrt(np.clip(np.einsum("kii->ki", ps), 0.0, None))
     est = _apply(result.estimate, dx, f.layout)
     n_nav = f.layout.navigation.stop

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 import foundation
 from foundation.atomic import atomic_output
 from fusion import earth, summary
+from fusion.filter import KERNEL_CHUNK
 from fusion.result import FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat
 from fusion.states import BLOCKS, Layout
@@ -140,9 +141,11 @@ class Recorder:
         self._legend = False
 
     def run(self, run: RunResult) -> None:
-        """Log every part of ``run``; its covariance history too, if it holds one."""
-        if len(run.filt.covariance):
-            self.covariance(run.t, run.filt.covariance)
+        """Log every part of ``run``; its covariance history too, if it holds one, in the
+        filter's chunks (as the filter sends it), so that its conversions never hold more."""
+        cov = run.filt.covariance
+        for a in range(0, len(cov), KERNEL_CHUNK):
+            self.covariance(run.t[a : a + KERNEL_CHUNK], cov[a : a + KERNEL_CHUNK])
         log_run(self.rec, run)
 
 

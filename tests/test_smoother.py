@@ -184,8 +184,8 @@ def test_run_smooth_records_the_smoother(synthetic_csv, tmp_path) -> None:
     assert np.isfinite(frame["smoother/nav_error/radial/error"]).all()
 
 
-def test_joined_segments_are_smoothed_separately() -> None:
-    """A run joined from segments (each filtered from its own start) smooths like its parts."""
+def _joined_case() -> tuple[list[RunResult], RunResult]:
+    """Two linear cases as the segments of one run: (the parts, the joined run)."""
     from ingest.segments import concat_results
 
     parts = []
@@ -195,7 +195,34 @@ def test_joined_segments_are_smoothed_separately() -> None:
         res.t = res.t + 1000.0 * i
         parts.append(res)
     joined = concat_results(parts)
+    return parts, joined
+
+
+def test_joined_segments_are_smoothed_separately() -> None:
+    """A run joined from segments (each filtered from its own start) smooths like its parts."""
+    parts, joined = _joined_case()
     sm = smooth(joined, open_loop=True)
     alone = [smooth(r, open_loop=True) for r in parts]
     np.testing.assert_allclose(sm.correction, np.concatenate([a.correction for a in alone]))
     np.testing.assert_allclose(sm.covariance, np.concatenate([a.covariance for a in alone]))
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 59, 1000])
+def test_gains_in_chunks_equal_the_gains_at_once(chunk, monkeypatch) -> None:
+    """The backward pass computes its gains a chunk of steps at a time: every chunk length,
+    one step to more than the run, gives the same numbers, bit for bit, also across the
+    boundary of joined segments."""
+    from fusion import smoother
+
+    _, joined = _joined_case()
+    monkeypatch.setattr(smoother, "GAIN_CHUNK", 10_000)
+    whole = smooth(joined, open_loop=True)
+    monkeypatch.setattr(smoother, "GAIN_CHUNK", chunk)
+    chunked = smooth(joined, open_loop=True)
+    assert np.array_equal(chunked.correction, whole.correction)
+    assert np.array_equal(chunked.covariance, whole.covariance)
+    # and against the textbook recursion
+    lay, phis, priors, posts, xs, x_s, p_s = _linear_case()
+    sm = smooth(_fake_result(lay, xs, phis, priors, posts), open_loop=True)
+    np.testing.assert_allclose(xs + sm.correction, x_s, atol=1e-9)
+    np.testing.assert_allclose(sm.covariance, p_s, atol=1e-9)
