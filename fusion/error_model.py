@@ -44,7 +44,7 @@ from numba.core.caching import FunctionCache
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.rotation import euler2mat_into
+from fusion.rotation import euler2mat_into, mat3_mul_into, mat3_vec_into, skew_into
 from fusion.states import LAYOUT_33, LAYOUT_ALL, Layout
 
 # --- compiled with a cache that knows the model's sources ----------------------------------
@@ -218,7 +218,10 @@ def _sensor_block(f, triad, mat, u):
 
 @compiled
 def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
-    """Fill F (N, N) and G (N, 6) over the full layout ``L`` (zeros outside the model)."""
+    """Fill F (N, N) and G (N, 6) over the full layout ``L`` (zeros outside the model).
+
+    The 3 x 3 products are element loops into one scratch buffer: a BLAS call per 3 x 3
+    product, and a temporary per vector, made F cost 4.8 us an epoch, most of it overhead."""
     f[:, :] = 0.0
     g[:, :] = 0.0
     s, c = np.sin(lat), np.cos(lat)
@@ -229,25 +232,44 @@ def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
     dn = _WGS_A * _WGS_E2 * s * c / w**1.5
     dm = 3.0 * _WGS_A * (1.0 - _WGS_E2) * _WGS_E2 * s * c / w**2.5
     rm, rn = m + h, n + h
-    w_ie = np.array([_W_IE * c, _W_IE * s, 0.0])
-    dw_ie = np.array([-_W_IE * s, _W_IE * c, 0.0])
-    w_en = np.array([v[2] / rn, v[2] * t / rn, -v[0] / rm])
-    dw_en_lat = np.array(
-        [-v[2] * dn / rn**2, v[2] * (1.0 / (c * c * rn) - t * dn / rn**2), v[0] * dm / rm**2]
+    mats = np.zeros((14, 3, 3))
+    cnb, emat, dw_en_v, vx, ax, fvv, ect, fav = (
+        mats[0],
+        mats[1],
+        mats[2],
+        mats[3],
+        mats[4],
+        mats[5],
+        mats[6],
+        mats[7],
     )
-    dw_en_h = np.array([-v[2] / rn**2, -v[2] * t / rn**2, v[0] / rm**2])
-    dw_en_v = np.zeros((3, 3))
+    dcm, dem = mats[8:11], mats[11:14]
+    vecs = np.zeros((12, 3))
+    w_ie, dw_ie, w_en, dw_en_lat, dw_en_h, w_in, w_nb, tmp = (
+        vecs[0],
+        vecs[1],
+        vecs[2],
+        vecs[3],
+        vecs[4],
+        vecs[5],
+        vecs[6],
+        vecs[7],
+    )
+    fvlat, fvh, falat, fah = vecs[8], vecs[9], vecs[10], vecs[11]
+    w_ie[0], w_ie[1] = _W_IE * c, _W_IE * s
+    dw_ie[0], dw_ie[1] = -_W_IE * s, _W_IE * c
+    w_en[0], w_en[1], w_en[2] = v[2] / rn, v[2] * t / rn, -v[0] / rm
+    dw_en_lat[0] = -v[2] * dn / rn**2
+    dw_en_lat[1] = v[2] * (1.0 / (c * c * rn) - t * dn / rn**2)
+    dw_en_lat[2] = v[0] * dm / rm**2
+    dw_en_h[0], dw_en_h[1], dw_en_h[2] = -v[2] / rn**2, -v[2] * t / rn**2, v[0] / rm**2
     dw_en_v[0, 2], dw_en_v[1, 2], dw_en_v[2, 0] = 1.0 / rn, t / rn, -1.0 / rm
     dg_lat, dg_h = _gravity_derivative(lat, h)
-    cnb, dcm, emat, dem = (
-        np.empty((3, 3)),
-        np.empty((3, 3, 3)),
-        np.empty((3, 3)),
-        np.empty((3, 3, 3)),
-    )
     _euler_blocks(euler[0], euler[1], euler[2], cnb, dcm, emat, dem)
-    w_in = w_ie + w_en
-    w_nb = w_ib - cnb.T @ w_in
+    for i in range(3):
+        w_in[i] = w_ie[i] + w_en[i]
+    for i in range(3):
+        w_nb[i] = w_ib[i] - (cnb[0, i] * w_in[0] + cnb[1, i] * w_in[1] + cnb[2, i] * w_in[2])
     # position rows
     f[_LON, _LAT] = v[2] * (rn * s - dn * c) / (rn * c) ** 2
     f[_LON, _H] = -v[2] / (rn * rn * c)
@@ -256,22 +278,28 @@ def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
     f[_LAT, _H] = -v[0] / rm**2
     f[_LAT, _V0] = 1.0 / rm
     f[_H, _V0 + 1] = 1.0
-    # velocity rows
-    a = 2.0 * w_ie + w_en
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    fvv = -ax + vx @ dw_en_v
-    fvlat = vx @ (2.0 * dw_ie + dw_en_lat)
-    fvh = vx @ dw_en_h
+    # velocity rows: -[a x] + [v x] dw_en/dv, [v x] (2 dw_ie + dw_en)/dlat, [v x] dw_en/dh
+    skew_into(v[0], v[1], v[2], vx)
+    skew_into(2.0 * w_ie[0] + w_en[0], 2.0 * w_ie[1] + w_en[1], 2.0 * w_ie[2] + w_en[2], ax)
+    mat3_mul_into(vx, dw_en_v, fvv)
+    for i in range(3):
+        tmp[i] = 2.0 * dw_ie[i] + dw_en_lat[i]
+    mat3_vec_into(vx, tmp, fvlat)
+    mat3_vec_into(vx, dw_en_h, fvh)
     fvlat[1] -= dg_lat
     fvh[1] -= dg_h
-    ect = emat @ cnb.T
-    fav = -ect @ dw_en_v
-    falat = -ect @ (dw_ie + dw_en_lat)
-    fah = -ect @ dw_en_h
+    # attitude rows w.r.t. velocity, lat, h: -E C^T times the same rate derivatives
     for i in range(3):
         for j in range(3):
-            f[_V0 + i, _V0 + j] = fvv[i, j]
+            ect[i, j] = -(emat[i, 0] * cnb[j, 0] + emat[i, 1] * cnb[j, 1] + emat[i, 2] * cnb[j, 2])
+    mat3_mul_into(ect, dw_en_v, fav)
+    for i in range(3):
+        tmp[i] = dw_ie[i] + dw_en_lat[i]
+    mat3_vec_into(ect, tmp, falat)
+    mat3_vec_into(ect, dw_en_h, fah)
+    for i in range(3):
+        for j in range(3):
+            f[_V0 + i, _V0 + j] = fvv[i, j] - ax[i, j]
             f[_A0 + i, _V0 + j] = fav[i, j]
         f[_V0 + i, _LAT] = fvlat[i]
         f[_V0 + i, _H] = fvh[i]
@@ -283,13 +311,12 @@ def _system_matrix_kernel(lat, h, v, euler, w_ib, f_b, f, g):
             )
     # attitude rows w.r.t. attitude: dE/d alpha_k w_nb - E (dC/d alpha_k)^T w_in
     for k in range(3):
-        dct = np.zeros(3)
         for j in range(3):
-            dct[j] = dcm[k, 0, j] * w_in[0] + dcm[k, 1, j] * w_in[1] + dcm[k, 2, j] * w_in[2]
+            tmp[j] = dcm[k, 0, j] * w_in[0] + dcm[k, 1, j] * w_in[1] + dcm[k, 2, j] * w_in[2]
         for i in range(3):
             f[_A0 + i, _A0 + k] = (
                 dem[k, i, 0] * w_nb[0] + dem[k, i, 1] * w_nb[1] + dem[k, i, 2] * w_nb[2]
-            ) - (emat[i, 0] * dct[0] + emat[i, 1] * dct[1] + emat[i, 2] * dct[2])
+            ) - (emat[i, 0] * tmp[0] + emat[i, 1] * tmp[1] + emat[i, 2] * tmp[2])
     _sensor_block(f, _TRIADS[0], emat, w_ib)
     _sensor_block(f, _TRIADS[1], cnb, f_b)
     for i in range(3):

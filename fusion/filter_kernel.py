@@ -32,6 +32,8 @@ _GB, _AB = L.index["gyro_bias"].start, L.index["accel_bias"].start
 _GS, _AS = L.index["gyro_scale"].start, L.index["accel_scale"].start
 _GM, _AM = L.index["gyro_misalignment"].start, L.index["accel_misalignment"].start
 _N_SRC = len(measurements.SOURCES)
+#: the full-layout indices of the scale-factor and misalignment estimates of both triads
+_SCALE_MIS = keep_index(("gyro_scale", "gyro_misalignment", "accel_scale", "accel_misalignment"))
 
 
 class Nav(NamedTuple):
@@ -151,6 +153,18 @@ def _imu_inverse(scale, mis):
 
 
 @compiled
+def _estimates_changed(acc, made_from) -> bool:
+    """Whether the scale and misalignment estimates in ``acc`` differ from ``made_from``
+    (:data:`_SCALE_MIS` entries, NaN at first); copies them there if so."""
+    changed = False
+    for i in range(len(_SCALE_MIS)):
+        if acc[_SCALE_MIS[i]] != made_from[i]:
+            changed = True
+            made_from[i] = acc[_SCALE_MIS[i]]
+    return changed
+
+
+@compiled
 def _copy2(src, dst):
     """``dst[:, :] = src`` element by element (numba compiles no shape checks for it)."""
     for i in range(src.shape[0]):
@@ -202,13 +216,18 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
     trace_c = np.empty((max_blk, 3, 3))
     f_full, g_full = np.empty((n_full, n_full)), np.empty((n_full, 6))
     f, g_nav = np.empty((n, n)), np.empty((n_nav, 6))
+    g_qc, gq = np.empty((n_nav, 6)), np.empty((n_nav, n_nav))
+    ig, ia = np.empty((3, 3)), np.empty((3, 3))
+    made_from = np.full(len(_SCALE_MIS), np.nan)  # the estimates ig and ia were made from
     c_out, d_pos = np.empty((3, 3)), np.empty(3)
     euler = np.empty(3)
     w_mean, f_mean = np.empty(3), np.empty(3)
     for s in range(s0, s1):
-        # 1. IMU correction by the accumulated instrument estimates
-        ig = _imu_inverse(acc[_GS : _GS + 3], acc[_GM : _GM + 6])
-        ia = _imu_inverse(acc[_AS : _AS + 3], acc[_AM : _AM + 6])
+        # 1. IMU correction by the accumulated instrument estimates (the inverses made again
+        # only when the scale and misalignment estimates changed: never with 15 states)
+        if _estimates_changed(acc, made_from):
+            ig[:, :] = _imu_inverse(acc[_GS : _GS + 3], acc[_GM : _GM + 6])
+            ia[:, :] = _imu_inverse(acc[_AS : _AS + 3], acc[_AM : _AM + 6])
         blk = ep.k_end[s] - ep.k_start[s]
         for b in range(blk):
             kk = ep.k_start[s] + b
@@ -251,7 +270,19 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
         for i in range(n_nav):  # G's only non-zero rows
             for j in range(6):
                 g_nav[i, j] = g_full[keep[i], j]
-        gq = g_nav @ noise.qc @ g_nav.T
+        # G Qc G^T over the navigation rows, element by element (two BLAS calls cost more)
+        for i in range(n_nav):
+            for j in range(6):
+                total = 0.0
+                for k in range(6):
+                    total += g_nav[i, k] * noise.qc[k, j]
+                g_qc[i, j] = total
+        for i in range(n_nav):
+            for j in range(n_nav):
+                total = 0.0
+                for k in range(6):
+                    total += g_qc[i, k] * g_nav[j, k]
+                gq[i, j] = total
         phi = kalman.predict(x, p, f, gq, noise.q_states, dt, n_nav)
         for i in range(3):
             rec.w[s, i], rec.f[s, i] = w_mean[i], f_mean[i]

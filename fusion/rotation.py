@@ -72,6 +72,29 @@ def euler2mat_into(psi: float, theta: float, gamma: float, out: NDArray) -> None
     out[2, 0], out[2, 1], out[2, 2] = sp * ct, cp * sg - sp * st * cg, sp * st * sg + cp * cg
 
 
+@numba.njit(cache=True, inline="always")
+def mat3_mul_into(a: NDArray, b: NDArray, out: NDArray) -> None:
+    """``out = a @ b`` for 3 x 3 matrices, element by element (no BLAS call, no temporary)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+
+
+@numba.njit(cache=True, inline="always")
+def mat3_vec_into(a: NDArray, x: NDArray, out: NDArray) -> None:
+    """``out = a @ x`` for a 3 x 3 matrix and a 3-vector, element by element."""
+    for i in range(3):
+        out[i] = a[i, 0] * x[0] + a[i, 1] * x[1] + a[i, 2] * x[2]
+
+
+@numba.njit(cache=True, inline="always")
+def skew_into(x: float, y: float, z: float, out: NDArray) -> None:
+    """:func:`skew` of ``(x, y, z)`` written into ``out`` (3, 3)."""
+    out[0, 0], out[0, 1], out[0, 2] = 0.0, -z, y
+    out[1, 0], out[1, 1], out[1, 2] = z, 0.0, -x
+    out[2, 0], out[2, 1], out[2, 2] = -y, x, 0.0
+
+
 def mat2euler(c_nb: ArrayLike) -> NDArray:
     """(psi, theta, gamma) in rad from C_nb; psi in [0, 2 pi), shape (..., 3)."""
     c = np.asarray(c_nb, dtype=float)

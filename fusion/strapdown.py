@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion import earth
-from fusion.rotation import euler2mat, mat2euler
+from fusion.rotation import euler2mat, mat2euler, mat3_mul_into
 
 # inlined, so that the compiler computes sin(lat) once for the radii, the rates and gravity
 # of a point: the strapdown 0.30-0.36 -> 0.28 s over il96 (best of 3, 4 pairs), bit-identical
@@ -74,13 +74,6 @@ def _w_in(lat, h, v, w_ie, w_en):
     w_en[1] = v[2] * sl / cl / (n + h)
     w_en[2] = -v[0] / (m + h)
     return m, n
-
-
-@numba.njit(cache=True, inline="always")
-def _matmul(a, b, out):
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
 @numba.njit(cache=True)
@@ -149,8 +142,8 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
             w_ie0[i], w_en0[i] = w_ie1[i], w_en1[i]
         _rotvec2mat(phi, r_b)
         _rotvec2mat(zeta, r_n)
-        _matmul(c_nb, r_b, m1)
-        _matmul(r_n, m1, c_nb)
+        mat3_mul_into(c_nb, r_b, m1)
+        mat3_mul_into(r_n, m1, c_nb)
         for i in range(3):
             prev[0, i] = th[i]
             prev[1, i] = dv[i]
