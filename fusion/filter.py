@@ -406,6 +406,11 @@ def setup(streams: Streams, profile: Profile, config: FilterConfig) -> Setup:
 CovarianceSink = Callable[[NDArray, NDArray], None]
 
 
+#: ``transitions(t, phi, prior)``: takes the transitions ``phi`` and prior covariances
+#: ``prior`` (C, n, n) of the steps at ``t`` (C,) s, as :data:`CovarianceSink` does
+TransitionSink = Callable[[NDArray, NDArray, NDArray], None]
+
+
 def discard_covariance(t: NDArray, p: NDArray) -> None:
     """The :data:`CovarianceSink` of a run whose covariance history nobody records."""
 
@@ -416,6 +421,7 @@ def run_filter(
     config: FilterConfig,
     progress=None,
     covariance: CovarianceSink | None = None,
+    transitions: TransitionSink | None = None,
 ) -> RunResult:
     """Replay the streams through the SINS and the Kalman filter (:mod:`fusion.filter_kernel`).
 
@@ -428,13 +434,23 @@ def run_filter(
     covariance : where the posterior covariance history goes, :data:`KERNEL_CHUNK` steps at a
         time, instead of being held: ``result.filt.covariance`` is then (0, n, n) and the
         memory does not grow with it (31 MB per flight-hour for 33 states). Default: held.
+    transitions : with ``config.keep_transition`` and a ``covariance`` sink, where the
+        transitions and prior covariances go, chunk by chunk likewise (required then:
+        :class:`fusion.history.RunHistory` keeps all three on disk for the smoother);
+        ``result.transition`` then holds (0, n, n) arrays.
     """
+    if covariance is not None and config.keep_transition and transitions is None:
+        raise ValueError(
+            "a run that sends its covariance away and keeps its transitions "
+            "needs a transitions sink too"
+        )
     su = setup(streams, profile, config)
     n_cov = None if covariance is None else min(KERNEL_CHUNK, len(su.epochs))
     rec = Records.empty(len(su.epochs), config.layout.size, config.keep_transition, n_cov)
-    nees = _loop(streams, profile, config, su, rec, progress, covariance)
-    if covariance is not None:  # the chunk buffer is not a history
-        rec = rec._replace(cov=np.empty((0,) + rec.cov.shape[1:]))
+    nees = _loop(streams, profile, config, su, rec, progress, covariance, transitions)
+    if covariance is not None:  # the chunk buffers are not a history
+        empty = np.empty((0,) + rec.cov.shape[1:])
+        rec = rec._replace(cov=empty, phi=empty, prior=empty)
     return assemble(streams, config, su, rec, nees)
 
 
@@ -552,11 +568,19 @@ def kernel_inputs(streams: Streams, profile: Profile, config: FilterConfig, su: 
 
 
 def _loop(
-    streams, profile, config, su: Setup, rec: Records, progress, covariance: CovarianceSink | None
+    streams,
+    profile,
+    config,
+    su: Setup,
+    rec: Records,
+    progress,
+    covariance: CovarianceSink | None,
+    transitions: TransitionSink | None = None,
 ) -> NDArray | None:
     """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress;
-    with a ``covariance`` sink, each chunk's covariance goes to it and the navigation NEES
-    (S,) is computed chunk by chunk and returned (else None: :func:`assemble` computes it)."""
+    with a ``covariance`` sink, each chunk's covariance goes to it (and its transitions to
+    ``transitions``, when kept) and the navigation NEES (S,) is computed chunk by chunk and
+    returned (else None: :func:`assemble` computes it)."""
     nav, fs, imu_t, epochs, noise, aid = kernel_inputs(streams, profile, config, su)
     nees = None if covariance is None else np.empty(len(su.epochs))
     for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
@@ -572,6 +596,8 @@ def _loop(
             error = _sins_error(lin, truth)
             nees[steps] = navigation_nees_of(error, rec.x[steps], cov, config.layout.navigation)
             covariance(truth.t, cov)
+            if config.keep_transition:
+                transitions(truth.t, rec.phi[: s1 - s0], rec.prior[: s1 - s0])
         if progress is not None:
             progress(s1 - s0)
     return nees

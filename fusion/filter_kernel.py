@@ -89,7 +89,7 @@ class Records(NamedTuple):
     (:data:`fusion.measurements.MEASUREMENTS`), NaN without a fix; nis : (S,);
     w, f : (S, 3) the step's mean corrected rate and specific force; lin, est : (S, 9) [lat,
     lon, h, v_n, euler] of the SINS before feedback and of the output; phi, prior : (S, n, n)
-    when the transitions are kept, else (0, n, n)
+    when the transitions are kept (C, n, n for a chunk, as cov), else (0, n, n)
     """
 
     x: NDArray
@@ -110,7 +110,7 @@ class Records(NamedTuple):
         cls, s_len: int, n: int, keep_transition: bool, cov_len: int | None = None
     ) -> Records:
         """Records of ``s_len`` steps; ``cov_len`` steps of covariance (default all)."""
-        s_phi = s_len if keep_transition else 0
+        s_phi = (s_len if cov_len is None else cov_len) if keep_transition else 0
         m = len(measurements.MEASUREMENTS)
         return cls(
             np.zeros((s_len, n)),
@@ -201,7 +201,7 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
     """Run filter epochs ``s0 .. s1 - 1`` (see the named tuples above); ``open_loop``: no
     feedback, the output is the SINS minus the estimated navigation error. Step s's posterior
     P goes to ``rec.cov[s - cov_base]``: 0 with the whole history, ``s0`` with a buffer of
-    one chunk of steps."""
+    one chunk of steps (so do the transitions and prior covariances, when kept)."""
     x, p, acc, keep, col = fs.x, fs.p, fs.acc, fs.keep, fs.col
     n = len(x)
     n_full = acc.shape[0]
@@ -290,8 +290,8 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
             rec.lin[s, 3 + i] = nav.vel[i]
             rec.lin[s, 6 + i] = euler[i]
         if rec.phi.shape[0] > 0:
-            _copy2(phi, rec.phi[s])
-            _copy2(p, rec.prior[s])
+            _copy2(phi, rec.phi[s - cov_base])
+            _copy2(p, rec.prior[s - cov_base])
         # 4. the aiding sources' updates (the GNSS fix, the baro)
         _aid(s, Point(nav.pos, nav.vel, nav.c_nb, euler, w_mean, aid.lever, acc, col), fs, aid, rec)
         for i in range(n):

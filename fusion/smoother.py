@@ -57,9 +57,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from fusion.history import DiskStack
 from fusion.result import NavSeries, RunResult
 from fusion.rotation import wrap_pi
 from fusion.states import Layout
+from fusion.summary import nees
 
 #: steps whose gains are computed at once (memory: a few times GAIN_CHUNK n^2 doubles)
 GAIN_CHUNK = 512
@@ -74,7 +76,10 @@ class Smoothed:
     covariance : (S, n, n) ``P_s``; sigma : (S, n) its square-root diagonal
     estimate : the smoothed navigation solution
     instrument : (S, n - 9) smoothed instrument-error estimates (SI)
+    nees : (S,) the navigation NEES of the smoothed solution with P_s
     seconds : time the backward pass took
+
+    ``covariance`` is a :class:`fusion.history.DiskStack` when the filter's history was one.
     """
 
     t: NDArray
@@ -84,6 +89,7 @@ class Smoothed:
     sigma: NDArray
     estimate: NavSeries
     instrument: NDArray
+    nees: NDArray
     seconds: float = 0.0
 
 
@@ -95,7 +101,9 @@ def _update_increments(result: RunResult, open_loop: bool) -> NDArray:
     u = np.zeros_like(est)
     if open_loop:
         phi = result.transition["phi"]
-        u[1:] = est[1:] - np.einsum("kij,kj->ki", phi[1:], est[:-1])
+        for a in range(1, len(est), GAIN_CHUNK):  # a chunk of transitions at a time
+            b = min(a + GAIN_CHUNK, len(est))
+            u[a:b] = est[a:b] - np.einsum("kij,kj->ki", phi[a:b], est[a - 1 : b - 1])
         return u
     u[:, nav] = est[:, nav]
     n_nav = nav.stop
@@ -153,23 +161,39 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
     s_len, n = f.estimate.shape
     u = _update_increments(result, open_loop)
     dx = np.zeros((s_len, n))
-    ps = np.empty_like(p_post)
+    # a history on disk gets its smoothed covariance on disk (fusion.history)
+    ps = DiskStack(n, s_len) if isinstance(p_post, DiskStack) else np.empty((s_len, n, n))
+    sigma, nees_s = np.empty((s_len, n)), np.empty(s_len)
+
+    def keep(start: int, p_s: NDArray) -> None:
+        """P_s of the steps from ``start`` (their dx known), its sigma and navigation NEES."""
+        steps = slice(start, start + len(p_s))
+        ps[steps] = p_s
+        sigma[steps] = np.sqrt(np.clip(np.einsum("kii->ki", p_s), 0.0, None))
+        error = f.truth[steps, nav] - (f.estimate[steps, nav] + dx[steps, nav])
+        nees_s[steps] = nees(error, p_s[:, nav, nav])
+
+    nav = f.layout.navigation
     for first, end in segment_bounds(result):
         # each segment's filter starts afresh: nothing passes back across its first step
-        ps[end - 1] = p_post[end - 1]
-        d, p_next = np.zeros(n), p_post[end - 1]
-        # the gains of GAIN_CHUNK steps at a time, backwards: their batched solve makes
-        # several (K, n, n) temporaries, which for the whole run were the peak (il96: 0.4 GB)
+        p_next = p_post[end - 1]
+        keep(end - 1, p_next[None])
+        d = np.zeros(n)
+        # GAIN_CHUNK steps at a time, backwards: the batched solve of their gains makes several
+        # (K, n, n) temporaries, which for the whole run were the peak (il96: 0.4 GB); a
+        # history on disk is read a chunk at a time
         for stop in range(end - 1, first, -GAIN_CHUNK):
             start = max(first, stop - GAIN_CHUNK)
-            c = gains(p_post[start:stop], phi[start + 1 : stop + 1], p_prior[start + 1 : stop + 1])
+            post, prior = p_post[start:stop], p_prior[start + 1 : stop + 1]
+            c = gains(post, phi[start + 1 : stop + 1], prior)
+            p_s = np.empty_like(post)
             for k in range(stop - 1, start - 1, -1):
-                ck = c[k - start]
+                ck, i = c[k - start], k - start
                 d = ck @ (d + u[k + 1])
-                p_next = p_post[k] + ck @ (p_next - p_prior[k + 1]) @ ck.T
+                p_next = post[i] + ck @ (p_next - prior[i]) @ ck.T
                 p_next = 0.5 * (p_next + p_next.T)
-                dx[k], ps[k] = d, p_next
-    sigma = np.sqrt(np.clip(np.einsum("kii->ki", ps), 0.0, None))
+                dx[k], p_s[i] = d, p_next
+            keep(start, p_s)
     est = _apply(result.estimate, dx, f.layout)
     n_nav = f.layout.navigation.stop
     return Smoothed(
@@ -180,6 +204,7 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
         sigma=sigma,
         estimate=est,
         instrument=f.estimate[:, n_nav:] + dx[:, n_nav:],
+        nees=nees_s,
         seconds=time.perf_counter() - t0,
     )
 
@@ -208,7 +233,7 @@ def as_result(result: RunResult, sm: Smoothed) -> RunResult:
         estimate=result.filt.estimate + sm.correction,
         sigma=sm.sigma,
         covariance=sm.covariance,
-        nees=None,  # the smoother's own, from its covariance
+        nees=sm.nees,  # the smoother's own, with its covariance
     )
     return replace(result, estimate=sm.estimate, filt=filt, transition={})
 

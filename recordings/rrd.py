@@ -146,6 +146,7 @@ class Recorder:
         cov = run.filt.covariance
         for a in range(0, len(cov), KERNEL_CHUNK):
             self.covariance(run.t[a : a + KERNEL_CHUNK], cov[a : a + KERNEL_CHUNK])
+            self.rec.flush()  # to the file: else the stream buffers what is logged faster
         log_run(self.rec, run)
 
 

@@ -21,12 +21,14 @@ from fusion.filter import (
     OPTION_FIELDS,
     CovarianceSink,
     FilterConfig,
+    TransitionSink,
     default_outage,
     discard_covariance,
     outage_problem,
     outage_span,
     run_filter,
 )
+from fusion.history import RunHistory
 from fusion.measurements import MEASUREMENTS
 from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
@@ -134,11 +136,14 @@ def run_one(
     stages: Stages,
     label: str = "",
     covariance: CovarianceSink | None = None,
+    transitions: TransitionSink | None = None,
 ) -> RunResult:
     n_steps = len(streams.gnss.t)
     t0 = time.perf_counter()
     with stages.stage(f"filter {label}".strip(), n_steps) as advance:
-        result = run_filter(streams, profile, config, progress=advance, covariance=covariance)
+        result = run_filter(
+            streams, profile, config, advance, covariance=covariance, transitions=transitions
+        )
     result.timings["filter_s"] = time.perf_counter() - t0
     return result
 
@@ -150,10 +155,12 @@ def run_segments(
     stages: Stages,
     label: str = "",
     covariance: CovarianceSink | None = None,
+    transitions: TransitionSink | None = None,
 ) -> RunResult:
     """:func:`run_one` on each segment in turn (seed ``config.seed + i``), joined into one
     result; a filter start without alignment is a warning in ``properties["warnings"]``;
-    ``covariance``: where the covariance history goes (:func:`fusion.filter.run_filter`)."""
+    ``covariance``, ``transitions``: where the covariance history and the transitions go
+    (:func:`fusion.filter.run_filter`), segment after segment."""
     from ingest.segments import airborne_start_warning, concat_results, started_at_rest
 
     results, starts, warnings = [], [], []
@@ -167,7 +174,7 @@ def run_segments(
         where = f"segment {i + 1} of {len(parts)}: " if len(parts) > 1 else ""
         seg_label = f"{label} {where}".strip().rstrip(":")
         seg_config = replace(config, seed=config.seed + i)
-        res = run_one(streams, profile, seg_config, stages, seg_label, covariance)
+        res = run_one(streams, profile, seg_config, stages, seg_label, covariance, transitions)
         at_rest = started_at_rest(res)
         starts.append("alignment" if at_rest else "airborne")
         if not at_rest:
@@ -304,13 +311,25 @@ def cmd_run(args) -> int:
             with stages.stage("compiling the filter's kernels (first run only)", 1):
                 warmup.finish(compiling)
         # The recording is written beside the filter and takes its covariance history chunk
-        # by chunk; the smoother needs that history whole and writes its own recording.
-        recording = None
-        if not args.smooth:
+        # by chunk; the smoother needs that history, and its transitions, whole: they go to
+        # temporary files (fusion.history), and it writes its own recording.
+        recording, history = None, None
+        if args.smooth:
+            history = RunHistory(config.layout.size)
+        else:
             recording = BackgroundRecording(out, config.layout, MEASUREMENTS, properties)
         try:
-            sink = recording.covariance if recording else None
-            result = run_segments(parts, profile, config, stages, covariance=sink)
+            sink = recording.covariance if recording else history.covariance
+            result = run_segments(
+                parts,
+                profile,
+                config,
+                stages,
+                covariance=sink,
+                transitions=history.transitions if history else None,
+            )
+            if history is not None:
+                history.attach(result)
             with stages.stage("mu, mu_i", 1):
                 observability.fill(result, profile)
             smoothed = None
@@ -325,7 +344,8 @@ def cmd_run(args) -> int:
             if args.compare:
                 for states in (15, 33):
                     for tuning in ("theoretical", "recommended"):
-                        cfg = replace(config, states=states, tuning=tuning)
+                        # the variants are not smoothed: no transitions kept
+                        cfg = replace(config, states=states, tuning=tuning, keep_transition=False)
                         label = f"{states} states, {tuning}"
                         variants[label] = (
                             result
@@ -363,6 +383,8 @@ def cmd_run(args) -> int:
 
         rows = summary_rows(result.properties["smoother"]["outages"])
         console.print(table("RTS smoother against the filter", ["", "filter", "smoother"], rows))
+        for stack in (smoothed.covariance, history):
+            stack.close()  # their temporary files
     if variants:
         compare_summary(variants)
     console.print(f"open the recording with `rerun {out}`")

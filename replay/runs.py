@@ -172,6 +172,7 @@ def failed_row(run: Run, exc: BaseException) -> dict:
 def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
     """Filter (and smooth) one configuration on ``streams``; the row of figures."""
     from fusion.filter import FilterConfig, default_outage, discard_covariance, run_filter
+    from fusion.history import RunHistory
     from fusion.summary import horizontal_sigma, navigation_nees, run_figures
 
     c = run.config
@@ -183,8 +184,13 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
             outages = ((c.outage_start, c.outage_start + c.outage),)
     fc = FilterConfig.from_options(c, outages, run.seed)
     t0, c0 = time.perf_counter(), time.thread_time()
-    # only the smoother needs the covariance history; the figures take the NEES chunk by chunk
-    res = run_filter(streams, profile, fc, covariance=None if c.smooth else discard_covariance)
+    # only the smoother needs the covariance history (on disk); the figures take the NEES
+    # chunk by chunk
+    history = RunHistory(fc.layout.size) if c.smooth else None
+    sinks = (history.covariance, history.transitions) if history else (discard_covariance, None)
+    res = run_filter(streams, profile, fc, covariance=sinks[0], transitions=sinks[1])
+    if history is not None:
+        history.attach(res)
     row = config_columns(run) | {
         "status": "ok",
         "time_filter_s": time.perf_counter() - t0,
@@ -217,6 +223,8 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
         }
         if cmp:
             row |= {column: cmp[0][key] for column, key in SMOOTH_FIGURES.items()}
+        for stack in (sm.covariance, history):
+            stack.close()
     if curves:
         radial, sig_h = res.errors()["radial"], horizontal_sigma(res)
         row["_curves"] = {"t": res.t.copy(), "radial": radial, "sigma": sig_h}
