@@ -1,7 +1,7 @@
 """Benchmark: wall time and peak memory of every stage, on the bundled and long-haul flights.
 
     python benchmarks/bench_run.py                 # il96.csv, 11 h and 24 h flights, `replay run`
-    python benchmarks/bench_run.py --all           # also `replay observability` and `compare`
+    python benchmarks/bench_run.py --all           # also `run --smooth`, `observability`, `compare`
     python benchmarks/bench_run.py --first-run     # also the first run of a fresh clone
     python benchmarks/bench_run.py --flight il96.csv          # one flight only
     python benchmarks/bench_run.py --long-haul 11             # generated flights only (repeatable)
@@ -286,7 +286,12 @@ def main(argv: list[str]) -> None:
             if "--all" in argv:
                 obs = ("observability", "-o", str(Path(tmp) / "obs.csv"), "--force")
                 compare = ("compare", str(csv), "--outage", OUTAGE, "--runs", "20", "--force")
-                for name, args in (("observability", obs), ("compare --runs 20", compare)):
+                smooth = (*run, "--smooth", "--force")  # the MCAP reused
+                for name, args in (
+                    ("run --smooth", smooth),
+                    ("observability", obs),
+                    ("compare --runs 20", compare),
+                ):
                     times = [cli(*args) for _ in range(repeat)]
                     commands[f"replay {name}"] = tuple(np.median(times, axis=0))
     report(flights, commands)
