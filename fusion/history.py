@@ -3,9 +3,11 @@
 The RTS smoother needs, for every filter step, the posterior covariance, the transition and the
 prior covariance (:mod:`fusion.smoother`), and it makes a smoothed covariance of its own: four
 (S, n, n) stacks, 31 MB each per flight-hour with 33 states (2.9 GB for a 24 h flight). A
-:class:`DiskStack` keeps such a stack in an anonymous temporary file (deleted when closed or
-when the process ends) and reads it back a range of steps at a time with ``pread``; it is
-never mapped, so what it holds counts in the page cache, not in the process's memory.
+:class:`DiskStack` keeps such a stack in an anonymous temporary file in the temporary folder
+(``$TMPDIR``, else /tmp; deleted when closed or when the process ends) and reads it back a
+range of steps at a time with ``pread``; it is never mapped, so what it holds counts in the
+page cache, not in the process's memory (unless the temporary folder is itself in memory, a
+tmpfs: then set ``TMPDIR`` to a folder on a disk).
 :class:`RunHistory` is the three stacks the filter fills, through its sinks
 (:data:`fusion.filter.CovarianceSink`, :data:`fusion.filter.TransitionSink`).
 """
@@ -17,6 +19,8 @@ import tempfile
 
 import numpy as np
 from numpy.typing import NDArray
+
+from foundation.errors import InputError
 
 
 class DiskStack:
@@ -31,7 +35,8 @@ class DiskStack:
     ndim = 3
 
     def __init__(self, n: int, steps: int = 0, folder: str | None = None) -> None:
-        self._file = tempfile.TemporaryFile(dir=folder)
+        self._folder = folder or tempfile.gettempdir()
+        self._file = tempfile.TemporaryFile(dir=self._folder)
         self._n, self._len = n, 0
         self._step_bytes = n * n * self.dtype.itemsize
         if steps:
@@ -82,8 +87,17 @@ class DiskStack:
             raise ValueError(f"a block of shape {data.shape} for steps {start}..{stop - 1}")
         view = memoryview(data.reshape(-1)).cast("B")
         done = 0
-        while done < len(view):
-            done += os.pwrite(self._file.fileno(), view[done:], start * self._step_bytes + done)
+        try:
+            while done < len(view):
+                offset = start * self._step_bytes + done
+                done += os.pwrite(self._file.fileno(), view[done:], offset)
+        except OSError as exc:  # a full disk: say where, and what to do
+            raise InputError(
+                f"the run's covariance history could not be written to a temporary file in "
+                f"{self._folder} ({exc.strerror}).",
+                f"Free space there or set TMPDIR to a folder with room: the smoother needs "
+                f"{4 * self._step_bytes * 3600 / 1e6:.0f} MB per flight-hour.",
+            ) from None
 
     def __array__(self, dtype=None, copy=None) -> NDArray:
         whole = self[0 : self._len]

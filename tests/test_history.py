@@ -89,3 +89,19 @@ def test_a_run_that_sends_its_covariance_away_needs_a_transitions_sink(runs) -> 
     _, _, streams, config = runs
     with pytest.raises(ValueError, match="transitions sink"):
         run_filter(streams, PROFILE, config, covariance=discard_covariance)
+
+
+def test_a_full_disk_is_a_clear_error(monkeypatch) -> None:
+    import errno
+
+    from foundation.errors import InputError
+
+    stack = DiskStack(2)
+
+    def full(*args) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("fusion.history.os.pwrite", full)
+    with pytest.raises(InputError, match="No space left on device.*TMPDIR"):
+        stack.append(np.zeros((3, 2, 2)))
+    stack.close()
