@@ -36,12 +36,15 @@ class DiskStack:
 
     def __init__(self, n: int, steps: int = 0, folder: str | None = None) -> None:
         self._folder = folder or tempfile.gettempdir()
-        self._file = tempfile.TemporaryFile(dir=self._folder)
         self._n, self._len = n, 0
         self._step_bytes = n * n * self.dtype.itemsize
-        if steps:
-            os.ftruncate(self._file.fileno(), steps * self._step_bytes)
-            self._len = steps
+        try:
+            self._file = tempfile.TemporaryFile(dir=self._folder)
+            if steps:
+                os.ftruncate(self._file.fileno(), steps * self._step_bytes)
+                self._len = steps
+        except OSError as exc:
+            raise self._unwritable(exc) from None
 
     def __len__(self) -> int:
         return self._len
@@ -91,13 +94,17 @@ class DiskStack:
             while done < len(view):
                 offset = start * self._step_bytes + done
                 done += os.pwrite(self._file.fileno(), view[done:], offset)
-        except OSError as exc:  # a full disk: say where, and what to do
-            raise InputError(
-                f"the run's covariance history could not be written to a temporary file in "
-                f"{self._folder} ({exc.strerror}).",
-                f"Free space there or set TMPDIR to a folder with room: the smoother needs "
-                f"{4 * self._step_bytes * 3600 / 1e6:.0f} MB per flight-hour.",
-            ) from None
+        except OSError as exc:  # a full disk
+            raise self._unwritable(exc) from None
+
+    def _unwritable(self, exc: OSError) -> InputError:
+        """The error of a temporary folder that cannot take the history: where, and what to do."""
+        return InputError(
+            f"the run's covariance history could not be written to a temporary file in "
+            f"{self._folder} ({exc.strerror}).",
+            f"Free space there or set TMPDIR to a folder with room: the smoother needs "
+            f"{4 * self._step_bytes * 3600 / 1e6:.0f} MB per flight-hour.",
+        )
 
     def __array__(self, dtype=None, copy=None) -> NDArray:
         whole = self[0 : self._len]

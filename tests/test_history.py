@@ -105,3 +105,10 @@ def test_a_full_disk_is_a_clear_error(monkeypatch) -> None:
     with pytest.raises(InputError, match="No space left on device.*TMPDIR"):
         stack.append(np.zeros((3, 2, 2)))
     stack.close()
+
+
+def test_a_missing_temporary_folder_is_a_clear_error(tmp_path) -> None:
+    from foundation.errors import InputError
+
+    with pytest.raises(InputError, match="could not be written.*TMPDIR"):
+        DiskStack(2, folder=str(tmp_path / "missing"))
