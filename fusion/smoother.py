@@ -164,6 +164,7 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
     # a history on disk gets its smoothed covariance on disk (fusion.history)
     ps = DiskStack(n, s_len) if isinstance(p_post, DiskStack) else np.empty((s_len, n, n))
     sigma, nees_s = np.empty((s_len, n)), np.empty(s_len)
+    nav = f.layout.navigation
 
     def keep(start: int, p_s: NDArray) -> None:
         """P_s of the steps from ``start`` (their dx known), its sigma and navigation NEES."""
@@ -173,7 +174,6 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
         error = f.truth[steps, nav] - (f.estimate[steps, nav] + dx[steps, nav])
         nees_s[steps] = nees(error, p_s[:, nav, nav])
 
-    nav = f.layout.navigation
     for first, end in segment_bounds(result):
         # each segment's filter starts afresh: nothing passes back across its first step
         p_next = p_post[end - 1]
@@ -195,7 +195,7 @@ def smooth(result: RunResult, open_loop: bool | None = None) -> Smoothed:
                 dx[k], p_s[i] = d, p_next
             keep(start, p_s)
     est = _apply(result.estimate, dx, f.layout)
-    n_nav = f.layout.navigation.stop
+    n_nav = nav.stop
     return Smoothed(
         t=result.t,
         layout=f.layout,

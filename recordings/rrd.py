@@ -21,7 +21,6 @@ from numpy.typing import NDArray
 import foundation
 from foundation.atomic import atomic_output
 from fusion import earth, summary
-from fusion.filter import KERNEL_CHUNK
 from fusion.result import FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat
 from fusion.states import BLOCKS, Layout
@@ -60,6 +59,8 @@ from recordings.tensors import TENSOR_DTYPE, send_tensors
 
 #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
 NIS_CONFIDENCE = summary.CONFIDENCE
+#: steps of a held covariance history logged at once (as many as the filter sends at a time)
+HISTORY_CHUNK = 500
 HEADING_PERIOD_DEG = 360.0
 #: the navigation NEES per step and its chi-square bounds, recorded because ``replay report``
 #: needs it exactly: from the float32 covariance it differs by up to 1e-5 per step (il96),
@@ -141,11 +142,11 @@ class Recorder:
         self._legend = False
 
     def run(self, run: RunResult) -> None:
-        """Log every part of ``run``; its covariance history too, if it holds one, in the
-        filter's chunks (as the filter sends it), so that its conversions never hold more."""
+        """Log every part of ``run``; its covariance history too, if it holds one, in chunks of
+        :data:`HISTORY_CHUNK` steps, so that its conversions never hold more."""
         cov = run.filt.covariance
-        for a in range(0, len(cov), KERNEL_CHUNK):
-            self.covariance(run.t[a : a + KERNEL_CHUNK], cov[a : a + KERNEL_CHUNK])
+        for a in range(0, len(cov), HISTORY_CHUNK):
+            self.covariance(run.t[a : a + HISTORY_CHUNK], cov[a : a + HISTORY_CHUNK])
             self.rec.flush()  # to the file: else the stream buffers what is logged faster
         log_run(self.rec, run)
 

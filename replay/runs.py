@@ -187,9 +187,12 @@ def run_one(streams, profile, run: Run, curves: bool = False) -> dict:
     # only the smoother needs the covariance history (on disk); the figures take the NEES
     # chunk by chunk
     history = RunHistory(fc.layout.size) if c.smooth else None
-    sinks = (history.covariance, history.transitions) if history else (discard_covariance, None)
-    res = run_filter(streams, profile, fc, covariance=sinks[0], transitions=sinks[1])
-    if history is not None:
+    if history is None:
+        res = run_filter(streams, profile, fc, covariance=discard_covariance)
+    else:
+        res = run_filter(
+            streams, profile, fc, covariance=history.covariance, transitions=history.transitions
+        )
         history.attach(res)
     row = config_columns(run) | {
         "status": "ok",

@@ -2,9 +2,9 @@
 
 SciPy (1.15 and newer) rewrites the docstring of every function it marks with its array-API
 capabilities while its modules are imported: each one is parsed with its numpydoc parser
-(``scipy._lib._docscrape.FunctionDoc``) to append a table to its Notes. The ~600 functions of the
-modules ``replay`` imports (interpolate, ndimage, sparse, stats) cost 0.3-0.5 s of every command's
-start-up on this 2-core machine, for text no one reads in a command-line process.
+(``scipy._lib._docscrape.FunctionDoc``) to append a table to its Notes. For the modules ingest
+imports (interpolate, ndimage, sparse, linalg) that is 0.1-0.2 CPU s on this 2-core machine,
+as much again for ``scipy.stats``, for text no one reads in a command-line process.
 :func:`skip_scipy_docstring_notes` lets the decorator keep each docstring as it is. Nothing else
 changes: the decorator still registers the capabilities, and every function is the same
 object.
