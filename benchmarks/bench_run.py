@@ -179,7 +179,11 @@ def in_child(
 
 
 def flight_in_child(spec: list[str]) -> dict:
-    return json.loads(in_child([sys.executable, __file__, "--child", *spec])[2])
+    from replay.startup import QUIET_THREADS_ENV
+
+    # the thread settings of a replay process (made before numpy loads, as replay makes them)
+    env = QUIET_THREADS_ENV | dict(os.environ)
+    return json.loads(in_child([sys.executable, __file__, "--child", *spec], env=env)[2])
 
 
 def cli(*args: str) -> tuple[float, float]:

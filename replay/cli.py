@@ -17,7 +17,7 @@ from foundation.atomic import terminate_as_interrupt
 from foundation.errors import InputError
 from replay import __version__, options
 from replay.options import FILTER_OPTIONS
-from replay.startup import skip_scipy_docstring_notes
+from replay.startup import quiet_idle_threads, skip_scipy_docstring_notes
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -187,6 +187,7 @@ def _negative_values_joined(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    quiet_idle_threads()  # before numpy and numba load the libraries that read it
     args = _parser().parse_args(_negative_values_joined(sys.argv[1:] if argv is None else argv))
     terminate_as_interrupt()
     module, name = HANDLERS[args.command]

@@ -1,21 +1,47 @@
 """What a ``replay`` process does before it imports the numerical stack.
 
-SciPy (1.15 and newer) rewrites the docstring of every function it marks with its array-API
-capabilities while its modules are imported: each one is parsed with its numpydoc parser
-(``scipy._lib._docscrape.FunctionDoc``) to append a table to its Notes. For the modules ingest
-imports (interpolate, ndimage, sparse, linalg) that is 0.1-0.2 CPU s on this 2-core machine,
-as much again for ``scipy.stats``, for text no one reads in a command-line process.
-:func:`skip_scipy_docstring_notes` lets the decorator keep each docstring as it is. Nothing else
-changes: the decorator still registers the capabilities, and every function is the same
-object.
+**Idle threads that spin.** numba's parallel kernels run on GNU OpenMP and numpy's and SciPy's
+linear algebra on OpenBLAS; both keep their worker threads busy-waiting for a while after each
+parallel call. Here that wait takes the second core from the thread that has work (numba's
+other kernels, the MCAP encoder, the recording's thread): ``(K, 3) @ (3, 3)`` in the IMU
+synthesis alone left OpenBLAS spinning beside the quadrature kernel. :func:`quiet_idle_threads`
+makes idle OpenMP threads sleep and OpenBLAS single-threaded (replay's matrices have 33 columns
+at most, too small for BLAS threads to pay; its parallelism is numba's kernels and its own
+threads). Measured with ``replay run il96.csv --outage 2000s`` from the CSV, paired runs on this
+2-core machine: IMU synthesis 1.04-1.22 -> 0.62-0.81 s, 1.3 CPU s less in all; the first run
+after an install (kernels compiling in a second process) 27.1-27.5 -> 25.8-26.5 s. Every figure
+and the MCAP bytes are the same: OpenBLAS's threads share out the rows of a product, not its
+sums.
+
+**SciPy's docstring notes.** SciPy (1.15 and newer) rewrites the docstring of every function it
+marks with its array-API capabilities while its modules are imported: each one is parsed with
+its numpydoc parser (``scipy._lib._docscrape.FunctionDoc``) to append a table to its Notes. For
+the modules ingest imports (interpolate, ndimage, sparse, linalg) that is 0.1-0.2 CPU s on this
+2-core machine, as much again for ``scipy.stats``, for text no one reads in a command-line
+process. :func:`skip_scipy_docstring_notes` lets the decorator keep each docstring as it is.
+Nothing else changes: the decorator still registers the capabilities, and every function is the
+same object.
 """
 
 from __future__ import annotations
 
 import importlib.abc
 import importlib.util
+import os
 import sys
 from types import ModuleType
+
+#: read by GNU OpenMP and OpenBLAS when they load (see the module's docstring); a value set in
+#: the environment already is kept
+QUIET_THREADS_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "OPENBLAS_NUM_THREADS": "1"}
+
+
+def quiet_idle_threads() -> None:
+    """Idle OpenMP threads sleep, OpenBLAS runs on one thread (see the module's docstring):
+    effective in a process that has not loaded numpy or a parallel numba kernel yet, and in
+    the processes it starts; a variable the user set is left as it is."""
+    for name, value in QUIET_THREADS_ENV.items():
+        os.environ.setdefault(name, value)
 
 
 class _UnparsedDoc(dict):

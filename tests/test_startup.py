@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+from replay.startup import QUIET_THREADS_ENV
+
 _PROBE = """
 import sys
 from replay.startup import skip_scipy_docstring_notes, _UnparsedDoc
@@ -33,3 +35,37 @@ def test_without_the_hook_scipy_adds_the_note() -> None:
     )
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
+
+
+def _threads_probe(command: str) -> str:
+    """Python that runs ``replay`` with ``command`` in this process, then prints the OpenMP
+    wait policy it left in the environment and numpy's OpenBLAS thread count."""
+    return f"""
+import os
+from replay.cli import main
+main({command!r}.split())
+from fusion.blas_threads import _openblas
+_, get = _openblas()
+print(os.environ.get("OMP_WAIT_POLICY"), int(get()))
+"""
+
+
+def _run(probe: str, **env: str) -> list[str]:
+    import os
+
+    clean = {k: v for k, v in os.environ.items() if k not in QUIET_THREADS_ENV} | env
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=clean)
+    assert run.returncode == 0, run.stderr
+    return run.stdout.split()
+
+
+def test_replay_processes_quiet_their_idle_threads() -> None:
+    # a command that loads numpy (and fails on its input): the settings were made before
+    # numpy's OpenBLAS read them, so it runs on one thread (its default here is one per core)
+    assert _run(_threads_probe("run missing.csv")) == ["PASSIVE", "1"]
+
+
+def test_a_thread_setting_of_the_user_is_kept() -> None:
+    user = {"OMP_WAIT_POLICY": "ACTIVE", "OPENBLAS_NUM_THREADS": "2"}
+    out = _run(_threads_probe("run missing.csv"), **user)
+    assert out == ["ACTIVE", "2"]
