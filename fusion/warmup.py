@@ -61,13 +61,16 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
 
 
 #: the filter loop's callees and the observability kernels, in two shares (compile s, this
-#: machine, one process): the aiding update with its measurement models (~14), F (~8) and
-#: observability's batched F, Phi and H (~4, the measurement models cached by then); the
-#: prediction (~4), the strapdown (~4), the IMU correction and the copies (~2), compiled by
-#: replay run itself after its ingest
+#: machine, one process, 2026-12-23): the aiding update with its measurement models and the
+#: Joseph update (~10), F (~2.3) and observability's batched H (~0.7, the measurement models
+#: cached by then); the prediction (~2.1), the strapdown (~2.0), the IMU correction and the
+#: copies (~1.3) and observability's batched F and Phi (~0.8, F from the second share's cache
+#: once it is there), compiled by replay run itself after its ingest (~7 s with the ingest's
+#: own kernels). Observability's F and Phi moved to the first share: first run 27.5-29.9 ->
+#: 27.1-28.8 s (3 pairs), the second process having been the one waited for
 SHARES = {
-    "second": ("aid", "system_matrix", "system_matrices", "transitions", "batch"),
-    "first": ("predict", "integrate", "imu_inverse", "copy"),
+    "second": ("aid", "system_matrix", "batch"),
+    "first": ("predict", "integrate", "imu_inverse", "copy", "transitions", "system_matrices"),
 }
 
 
