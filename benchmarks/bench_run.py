@@ -125,6 +125,8 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
         recording = BackgroundRecording(tmp / "bench.rrd", config.layout, MEASUREMENTS, {})
         with stages.stage("strapdown + filter"):
             result = run_filter(streams, profile, config, covariance=recording.covariance)
+        hours, imu_steps = streams.duration / 3600.0, len(streams.imu.t)
+        del streams  # as replay run lets the 100 Hz streams go before mu_i and the recording
         with stages.stage("mu, mu_i"):
             observability.fill(result, profile)
         with stages.stage("recording"):
@@ -132,8 +134,8 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
         total = time.perf_counter() - t0
     return {
         "flight": csv.name,
-        "hours": streams.duration / 3600.0,
-        "imu_steps": len(streams.imu.t),
+        "hours": hours,
+        "imu_steps": imu_steps,
         "filter_steps": len(result.t),
         "imports_s": imports_s,
         "stages": {k: (v, stages.peak_mb[k]) for k, v in stages.timings.items()},

@@ -307,6 +307,8 @@ def cmd_run(args) -> int:
         )
         config = FilterConfig.from_options(args, outages, args.seed)
         properties = _properties(parts[0][0], profile, config)
+        reports = [report for _, report in parts if report is not None]
+        segments = segment_rows([streams for streams, _ in parts])
         if compiling is not None:
             with stages.stage("compiling the filter's kernels (first run only)", 1):
                 warmup.finish(compiling)
@@ -330,16 +332,6 @@ def cmd_run(args) -> int:
             )
             if history is not None:
                 history.attach(result)
-            with stages.stage("mu, mu_i", 1):
-                observability.fill(result, profile)
-            smoothed = None
-            if args.smooth:
-                from fusion.smoother import outage_comparison, smooth
-
-                with stages.stage("smoother", 1):
-                    smoothed = smooth(result, open_loop=config.open_loop)
-                outages_cmp = outage_comparison(result, smoothed)
-                result.properties["smoother"] = {"outages": outages_cmp}
             variants = {}
             if args.compare:
                 for states in (15, 33):
@@ -354,6 +346,19 @@ def cmd_run(args) -> int:
                                 parts, profile, cfg, stages, label, discard_covariance
                             )
                         )
+            # the rest needs the results only: the flight's 100 Hz streams (~50 MB per
+            # flight-hour) are let go before mu_i and the recording add theirs
+            del parts
+            with stages.stage("mu, mu_i", 1):
+                observability.fill(result, profile)
+            smoothed = None
+            if args.smooth:
+                from fusion.smoother import outage_comparison, smooth
+
+                with stages.stage("smoother", 1):
+                    smoothed = smooth(result, open_loop=config.open_loop)
+                outages_cmp = outage_comparison(result, smoothed)
+                result.properties["smoother"] = {"outages": outages_cmp}
             result.properties.update(properties)
             result.timings.update({f"{k}_s": v for k, v in stages.timings.items()})
             with stages.stage("recording", 1):
@@ -368,13 +373,9 @@ def cmd_run(args) -> int:
                 recording.abort()
             raise
     total = time.perf_counter() - t_start
-    reports = [report for _, report in parts if report is not None]
     for report in reports:
         ingest_summary(report, timings=False)
-    segments_table(
-        [streams for streams, _ in parts],
-        [seg["start"] for seg in result.properties.get("segments", [])] or None,
-    )
+    segments_table(segments, [seg["start"] for seg in result.properties.get("segments", [])])
     outputs = {"MCAP": cache_line}
     outputs["recording"] = _size(out)
     run_summary(result, stages.timings | {"total (wall)": total}, outputs)
@@ -446,25 +447,30 @@ def cmd_ingest(args) -> int:
     for _, report in parts:
         report.timings["total"] = time.perf_counter() - t0
         ingest_summary(report)
-    segments_table([streams for streams, _ in parts])
+    segments_table(segment_rows([streams for streams, _ in parts]))
     return 0
 
 
-def segments_table(parts: list[Streams], starts: list[str] | None = None) -> None:
-    """One row per segment of a record split at its gaps (nothing for a single segment)."""
-    if len(parts) < 2:
-        return
-    rows = []
-    for i, s in enumerate(parts):
-        run = s.metadata.get("run", {})
-        row = [
+def segment_rows(parts: list[Streams]) -> list[list[str]]:
+    """The cells of :func:`segments_table` for each segment of a record split at its gaps."""
+    return [
+        [
             f"{i + 1} of {len(parts)}",
             f"{s.truth.t[0]:.0f}-{s.truth.t[-1]:.0f} s",
             f"{s.duration:.0f} s",
             str(len(s.gnss.t)),
-            str(run.get("seed", "")),
+            str(s.metadata.get("run", {}).get("seed", "")),
         ]
-        rows.append(row + ([starts[i]] if starts else []))
+        for i, s in enumerate(parts)
+    ]
+
+
+def segments_table(rows: list[list[str]], starts: list[str] | None = None) -> None:
+    """One row per segment (:func:`segment_rows`), with each filter start if ``starts`` are
+    given (nothing for a single segment)."""
+    if len(rows) < 2:
+        return
+    rows = [row + ([starts[i]] if starts else []) for i, row in enumerate(rows)]
     columns = ["segment", "time since the first sample", "duration", "fixes", "seed"]
     console.print(table("segments", columns + (["filter start"] if starts else []), rows))
 

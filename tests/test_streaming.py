@@ -119,3 +119,40 @@ def test_replay_run_that_fails_after_the_filter_leaves_no_recording(
     code = cli.main(["run", str(synthetic_csv), "--outage", "200s", "-o", str(out), "--quiet"])
     assert code == 2
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("extra", [[], ["--smooth"]])
+def test_replay_run_lets_the_streams_go_before_mu_i(
+    synthetic_csv, tmp_path, monkeypatch, extra
+) -> None:
+    """Past the filter a run needs its results only: the 100 Hz streams are freed before
+    mu_i and the recording (for a 24 h flight that is the difference of 1.92 and 1.66 GB)."""
+    import gc
+    import shutil
+    import weakref
+
+    from fusion import observability
+    from replay import commands
+    from replay.cli import main
+
+    loaded: list[weakref.ref] = []
+    held_at_mu: list[int] = []
+    load, fill = commands.load_segments, observability.fill
+
+    def load_and_watch(*args, **kwargs):
+        parts, where = load(*args, **kwargs)
+        loaded.extend(weakref.ref(s.imu.dtheta) for s, _ in parts)
+        return parts, where
+
+    def fill_and_count(*args, **kwargs):
+        gc.collect()
+        held_at_mu.append(sum(ref() is not None for ref in loaded))
+        return fill(*args, **kwargs)
+
+    monkeypatch.setattr(commands, "load_segments", load_and_watch)
+    monkeypatch.setattr(observability, "fill", fill_and_count)
+    csv = tmp_path / "flight.csv"
+    shutil.copy(synthetic_csv, csv)
+    argv = ["run", str(csv), "--outage", "100s", "--quiet", *extra]
+    assert main(argv) == 0
+    assert len(loaded) == 1 and held_at_mu == [0]
