@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+
+import pytest
 
 from replay.startup import QUIET_THREADS_ENV
 
@@ -45,18 +48,19 @@ import os
 from replay.cli import main
 main({command!r}.split())
 from fusion.blas_threads import _openblas
-_, get = _openblas()
-print(os.environ.get("OMP_WAIT_POLICY"), int(get()))
+handle = _openblas()
+print(os.environ.get("OMP_WAIT_POLICY"), int(handle[1]()) if handle else "no-openblas")
 """
 
 
 def _run(probe: str, **env: str) -> list[str]:
-    import os
-
     clean = {k: v for k, v in os.environ.items() if k not in QUIET_THREADS_ENV} | env
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=clean)
     assert run.returncode == 0, run.stderr
-    return run.stdout.split()
+    out = run.stdout.split()
+    if out[-1:] == ["no-openblas"]:
+        pytest.skip("numpy here is not linked with its bundled OpenBLAS")
+    return out
 
 
 def test_replay_processes_quiet_their_idle_threads() -> None:
