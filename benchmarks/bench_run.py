@@ -125,7 +125,7 @@ def bench_flight(csv: Path, tmp: Path) -> dict:
         recording = BackgroundRecording(tmp / "bench.rrd", config.layout, MEASUREMENTS, {})
         with stages.stage("strapdown + filter"):
             result = run_filter(streams, profile, config, covariance=recording.covariance)
-        hours, imu_steps = streams.duration / 3600.0, len(streams.imu.t)
+        hours, imu_steps = streams.duration / 3600.0, len(streams.imu)
         del streams  # as replay run lets the 100 Hz streams go before mu_i and the recording
         with stages.stage("mu, mu_i"):
             observability.fill(result, profile)

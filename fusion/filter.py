@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +36,7 @@ from fusion.result import Event, FilterSeries, NavSeries, RunResult
 from fusion.rotation import euler2mat, wrap_2pi, wrap_pi
 from fusion.states import BLOCKS, INSTRUMENT_33, NAVIGATION, Layout, layout_for
 from fusion.strapdown import NavState, Strapdown
-from fusion.streams import Streams
+from fusion.streams import ImuSource, Streams, TruthSource, TruthStream
 from fusion.summary import navigation_nees_of
 
 #: the aircraft counts as airborne this high above its starting height (for the default outage)
@@ -233,8 +234,8 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
     p0 = np.zeros((layout.size, layout.size))
     sig_i = _instrument_sigmas(profile, layout)
     p0[layout.instrument, layout.instrument] = np.diag(sig_i**2)
-    imu, tr, g = streams.imu, streams.truth, streams.gnss
-    rate = 1.0 / float(np.median(imu.dt))
+    imu, g = streams.imu, streams.gnss
+    rate = 1.0 / imu.dt_median()
     # a real IMU + GNSS log: its "truth" is the autopilot's estimate (the reference to start
     # from, not a truth to draw an error off), and the reader may have found that its gyros
     # cannot resolve the Earth's rotation (ingest.log_streams)
@@ -243,14 +244,16 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
     t_stat = stationary_end(g) if config.alignment else 0.0
     if t_stat > 0:
         k0 = int(round(t_stat * rate))
+        tr = streams.truth.rows(np.array([0, k0]))  # the record's start and the filter's
+        still = imu.block(0, k0)
         al = align(
-            imu.dtheta[:k0],
-            imu.dvel[:k0],
-            (float(tr.t[0]), float(tr.t[k0])),
+            still.dtheta,
+            still.dvel,
+            (float(tr.t[0]), float(tr.t[1])),
             profile.gyro.random_walk,
             profile.accel.random_walk,
         )
-        in_win = g.t <= tr.t[k0] + 1e-9
+        in_win = g.t <= tr.t[1] + 1e-9
         # north from the gyros only when they find it better than the external heading
         # reference the profile's [initial] heading describes (a gyro drifting 1 deg/h cannot)
         compass_bound = gyrocompass_bound(profile, float(g.lat[in_win].mean()))
@@ -258,7 +261,7 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
         if real_log and log_start.get("heading") == "autopilot attitude":
             compassing = False  # the log's own gyros do not sense the Earth's rotation
         if not compassing:
-            psi = float(tr.euler[k0, 0])
+            psi = float(tr.euler[1, 0])
             if not math.isfinite(psi):
                 raise InputError(
                     "the record starts at rest, its gyros cannot find north, and it has no "
@@ -305,10 +308,10 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
                 for c in BLOCKS["gyro_bias"].components
             ]
         )
-        truth_euler = tr.euler[k0]
+        truth_euler = tr.euler[1]
         d_psi = wrap_pi(al.euler[0] - truth_euler[0])
         info = {
-            "alignment_s": float(tr.t[k0] - tr.t[0]),
+            "alignment_s": float(tr.t[1] - tr.t[0]),
             "heading_error_rad": float(d_psi),
             # the method's eps_E / (W cos phi), and the same from the alignment's own Jacobian
             "heading_error_method_rad": abs(al.heading_error_bound(gyro_b, lat0)),
@@ -324,10 +327,11 @@ def initialise(streams: Streams, profile: Profile, config: FilterConfig) -> _Ini
                 f"{math.degrees(profile.initial_heading):.2g} deg (gyrocompassing: "
                 f"{math.degrees(compass_bound):.2g} deg)"
             )
-        events = [Event(float(tr.t[k0]), "alignment_end", text)]
+        events = [Event(float(tr.t[1]), "alignment_end", text)]
         return _Init(state, p0, k0, events, info)
     # airborne (or moving) start: the first sample, off by a draw from the initial uncertainty
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1]))
+    tr = streams.truth.rows(np.array([0]))
     m, n = earth.principal_radii(tr.lat[0])
     sig_pos = profile.initial_position
     sig_nav = np.r_[
@@ -359,14 +363,16 @@ KERNEL_CHUNK = 500
 @dataclass
 class Setup:
     """Everything a filter loop needs, computed once: the epochs (GNSS indices ``epochs``, IMU
-    index of each epoch's end ``k_end`` and start ``k_start``, length ``dt`` s), which use a
-    fix (``gnss_used`` (G,) per fix: False inside an outage), and the noise models."""
+    index of each epoch's end ``k_end`` and start ``k_start``, length ``dt`` s; the truth at
+    the first start and at each end, ``truth``, S + 1 samples), which use a fix (``gnss_used``
+    (G,) per fix: False inside an outage), and the noise models."""
 
     init: _Init
     epochs: NDArray
     k_start: NDArray
     k_end: NDArray
     dt: NDArray
+    truth: TruthStream
     gnss_used: NDArray
     qc: NDArray
     q_states: NDArray
@@ -374,31 +380,52 @@ class Setup:
     p0: NDArray  # the initial covariance with the tuning's factor
 
 
-def setup(streams: Streams, profile: Profile, config: FilterConfig) -> Setup:
+def setup(
+    streams: Streams, profile: Profile, config: FilterConfig, read_truth: bool = True
+) -> Setup:
+    """The run's :class:`Setup`; ``read_truth=False`` leaves ``truth`` and ``dt`` to be read
+    chunk by chunk (:func:`read_epoch_truth`), as the loop does."""
     q_f, r_f, p0_f = config.factors()
-    imu, tr, g = streams.imu, streams.truth, streams.gnss
+    g = streams.gnss
     init = initialise(streams, profile, config)
     # filter epochs: the GNSS times after navigation starts, as IMU-increment indices
-    k_of = np.rint((g.t - tr.t[0]) / float(np.median(imu.dt))).astype(int)
+    t0, _ = streams.truth.span()
+    k_of = np.rint((g.t - t0) / streams.imu.dt_median()).astype(int)
     epochs = np.nonzero(k_of > init.k0)[0]
     k_end = k_of[epochs]
     k_start = np.r_[init.k0, k_end[:-1]].astype(int)
+    n = len(epochs)
+    truth = TruthStream.empty(n + 1)
     in_outage = np.zeros(len(g.t), bool)
     for a, b in config.outages:
         in_outage |= (g.t >= a) & (g.t < b)
     qc, q_states = _process_noise(profile, config.layout, q_f)
-    return Setup(
+    su = Setup(
         init,
         epochs,
         k_start,
         k_end,
-        tr.t[k_end] - tr.t[k_start],
+        np.empty(n),
+        truth,
         ~in_outage,
         qc,
         q_states,
         r_f,
         init.p0 * p0_f,
     )
+    if read_truth:
+        read_epoch_truth(streams.truth, su, 0, n)
+    return su
+
+
+def read_epoch_truth(truth: TruthSource, su: Setup, s0: int, s1: int) -> None:
+    """Fill ``su.truth`` and ``su.dt`` for epochs ``s0 .. s1 - 1`` from the stream ``truth``:
+    the samples at the epochs' ends (and at the first epoch's start)."""
+    at = np.r_[su.k_start[:1], su.k_end][s0 : s1 + 1]
+    part = truth.rows(at)
+    for name, values in vars(part).items():
+        getattr(su.truth, name)[s0 : s1 + 1] = values
+    su.dt[s0:s1] = part.t[1:] - part.t[:-1]
 
 
 #: ``covariance(t, p)``: takes the posterior covariance ``p`` (C, n, n) of the steps at ``t``
@@ -444,7 +471,7 @@ def run_filter(
             "a run that sends its covariance away and keeps its transitions "
             "needs a transitions sink too"
         )
-    su = setup(streams, profile, config)
+    su = setup(streams, profile, config, read_truth=False)  # the loop reads it chunk by chunk
     n_cov = None if covariance is None else min(KERNEL_CHUNK, len(su.epochs))
     rec = Records.empty(len(su.epochs), config.layout.size, config.keep_transition, n_cov)
     nees = _loop(streams, profile, config, su, rec, progress, covariance, transitions)
@@ -454,15 +481,14 @@ def run_filter(
     return assemble(streams, config, su, rec, nees)
 
 
-def _step_series(
-    streams: Streams, su: Setup, rec: Records, steps: slice
-) -> tuple[NavSeries, NavSeries]:
+def _step_series(su: Setup, rec: Records, steps: slice) -> tuple[NavSeries, NavSeries]:
     """(the SINS before feedback, the truth) at filter ``steps``, from what the loop recorded."""
-    tr, ks = streams.truth, su.k_end[steps]
-    t, lin = tr.t[ks], rec.lin[steps]
+    first, last, _ = steps.indices(len(su.epochs))
+    tr = su.truth.block(first + 1, last + 1)  # su.truth's first sample is the filter's start
+    t, lin = tr.t, rec.lin[steps]
     return (
         NavSeries(t, lin[:, 0], lin[:, 1], lin[:, 2], lin[:, 3:6], lin[:, 6:9]),
-        NavSeries(t, tr.lat[ks], tr.lon[ks], tr.h[ks], tr.v_n[ks], tr.euler[ks]),
+        NavSeries(t, tr.lat, tr.lon, tr.h, tr.v_n, tr.euler),
     )
 
 
@@ -474,7 +500,7 @@ def assemble(
     layout = config.layout
     g = streams.gnss
     s_len, n_st, n_nav = len(su.epochs), layout.size, layout.navigation.stop
-    lin, truth = _step_series(streams, su, rec, slice(None))
+    lin, truth = _step_series(su, rec, slice(None))
     t = lin.t
     truth_rec = np.zeros((s_len, n_st))
     truth_rec[:, :n_nav] = _sins_error(lin, truth)
@@ -551,20 +577,30 @@ def _truth_instruments(streams: Streams, layout: Layout) -> NDArray:
 
 
 def kernel_inputs(streams: Streams, profile: Profile, config: FilterConfig, su: Setup) -> tuple:
-    """(nav, fs, imu, epochs, noise, aid): the named tuples :func:`fusion.filter_kernel.run_epochs`
-    takes besides the records, at the first epoch of ``su``."""
-    imu = streams.imu
+    """(nav, fs, noise, aid): the named tuples :func:`fusion.filter_kernel.run_epochs` takes
+    besides the IMU, the epochs (:func:`chunk_inputs`) and the records, at the first epoch of
+    ``su``."""
     sins = Strapdown(su.init.state)
     if len(su.epochs):
-        k0 = su.init.k0
-        sins.prime(imu.dtheta[k0], imu.dvel[k0])
+        first = streams.imu.block(su.init.k0, su.init.k0 + 1)
+        sins.prime(first.dtheta[0], first.dvel[0])
     nav, fs = filter_kernel.start(config.layout, sins, su.p0)
     ctx = measurements.EpochContext(streams, su.epochs, su.gnss_used[su.epochs], config)
     aid = measurements.aiding(ctx, config.layout, su.r_factor, profile.lever_arm_b)
-    imu_t = filter_kernel.Imu(imu.dtheta, imu.dvel, imu.dt)
-    epochs = filter_kernel.Epochs(su.k_start, su.k_end, su.dt)
     noise = filter_kernel.Noise(su.qc, su.q_states)
-    return nav, fs, imu_t, epochs, noise, aid
+    return nav, fs, noise, aid
+
+
+def chunk_inputs(imu: ImuSource, su: Setup, s0: int, s1: int) -> tuple:
+    """(imu, epochs): the IMU steps that epochs ``s0 .. s1 - 1`` integrate, and the epochs with
+    their step indices counted from the first of them, as :func:`fusion.filter_kernel.run_epochs`
+    takes them: a chunk of the loop reads only its own block of the stream."""
+    first = int(su.k_start[s0]) if s1 > s0 else 0
+    block = imu.block(first, int(su.k_end[s1 - 1]) if s1 > s0 else 0)
+    return (
+        filter_kernel.Imu(block.dtheta, block.dvel, block.dt),
+        filter_kernel.Epochs(su.k_start - first, su.k_end - first, su.dt),
+    )
 
 
 def _loop(
@@ -577,27 +613,42 @@ def _loop(
     covariance: CovarianceSink | None,
     transitions: TransitionSink | None = None,
 ) -> NDArray | None:
-    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress;
-    with a ``covariance`` sink, each chunk's covariance goes to it (and its transitions to
-    ``transitions``, when kept) and the navigation NEES (S,) is computed chunk by chunk and
-    returned (else None: :func:`assemble` computes it)."""
-    nav, fs, imu_t, epochs, noise, aid = kernel_inputs(streams, profile, config, su)
-    nees = None if covariance is None else np.empty(len(su.epochs))
-    for s0 in range(0, len(su.epochs), KERNEL_CHUNK):
-        s1 = min(s0 + KERNEL_CHUNK, len(su.epochs))
-        cov_base = 0 if covariance is None else s0
-        with measurements.compiling():
-            filter_kernel.run_epochs(
-                nav, fs, imu_t, epochs, noise, aid, rec, s0, s1, config.open_loop, cov_base
-            )
-        if covariance is not None:
-            steps, cov = slice(s0, s1), rec.cov[: s1 - s0]
-            lin, truth = _step_series(streams, su, rec, steps)
-            error = _sins_error(lin, truth)
-            nees[steps] = navigation_nees_of(error, rec.x[steps], cov, config.layout.navigation)
-            covariance(truth.t, cov)
-            if config.keep_transition:
-                transitions(truth.t, rec.phi[: s1 - s0], rec.prior[: s1 - s0])
-        if progress is not None:
-            progress(s1 - s0)
+    """The compiled loop over every epoch, in chunks of :data:`KERNEL_CHUNK` for the progress
+    (and so that a chunk reads only its block of the IMU stream); with a ``covariance`` sink,
+    each chunk's covariance goes to it (and its transitions to ``transitions``, when kept) and
+    the navigation NEES (S,) is computed chunk by chunk and returned (else None:
+    :func:`assemble` computes it)."""
+    nav, fs, noise, aid = kernel_inputs(streams, profile, config, su)
+    n = len(su.epochs)
+    nees = None if covariance is None else np.empty(n)
+
+    def read(s0: int, s1: int) -> tuple:
+        read_epoch_truth(streams.truth, su, s0, s1)
+        return chunk_inputs(streams.imu, su, s0, s1)
+
+    # the next chunk's IMU block and truth are read while the kernel (which lets go of the GIL)
+    # runs this one: streams read from their MCAP block by block cost the loop little wall time
+    with ThreadPoolExecutor(max_workers=1) as reader:
+        ahead = reader.submit(read, 0, min(KERNEL_CHUNK, n))
+        for s0 in range(0, n, KERNEL_CHUNK):
+            s1 = min(s0 + KERNEL_CHUNK, n)
+            cov_base = 0 if covariance is None else s0
+            imu, epochs = ahead.result()
+            if s1 < n:
+                ahead = reader.submit(read, s1, min(s1 + KERNEL_CHUNK, n))
+            with measurements.compiling():
+                filter_kernel.run_epochs(
+                    nav, fs, imu, epochs, noise, aid, rec, s0, s1, config.open_loop, cov_base
+                )
+            del imu, epochs
+            if covariance is not None:
+                steps, cov = slice(s0, s1), rec.cov[: s1 - s0]
+                lin, truth = _step_series(su, rec, steps)
+                error = _sins_error(lin, truth)
+                nees[steps] = navigation_nees_of(error, rec.x[steps], cov, config.layout.navigation)
+                covariance(truth.t, cov)
+                if config.keep_transition:
+                    transitions(truth.t, rec.phi[: s1 - s0], rec.prior[: s1 - s0])
+            if progress is not None:
+                progress(s1 - s0)
     return nees

@@ -4,12 +4,20 @@
 Times are seconds since the first telemetry sample (the MCAP log time is the same in
 nanoseconds). IMU increment k covers ``[truth.t[k], truth.t[k+1]]`` and is stamped at its end,
 ``imu.t[k] == truth.t[k+1]``.
+
+The 100 Hz streams, IMU and truth, are read through a few methods (``len``, ``block``,
+``rows``, ``dt_median``, ``span``) rather than their arrays, so that a long flight need not be
+held whole: :class:`ImuStream` and :class:`TruthStream` hold their arrays, and
+:mod:`ingest.mcap_blocks` gives the same methods over an MCAP file, decoding only the chunks a
+block needs (:class:`ImuSource`, :class:`TruthSource`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
+import numpy as np
 from numpy.typing import NDArray
 
 
@@ -24,6 +32,18 @@ class ImuStream:
     dt: NDArray
     dtheta: NDArray
     dvel: NDArray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def block(self, start: int, stop: int) -> ImuStream:
+        """Steps ``start .. stop - 1`` (views, not copies)."""
+        sl = slice(start, stop)
+        return ImuStream(self.t[sl], self.dt[sl], self.dtheta[sl], self.dvel[sl])
+
+    def dt_median(self) -> float:
+        """The median step, s: the stream's rate is its inverse."""
+        return float(np.median(self.dt))
 
 
 @dataclass
@@ -46,6 +66,50 @@ class NavSeries:
 class TruthStream(NavSeries):
     """The consistent motion at the output rate: a :class:`NavSeries` of K+1 samples, one at
     each IMU step's start and the last at the end of the last step."""
+
+    @classmethod
+    def empty(cls, n: int) -> TruthStream:
+        """``n`` samples to be filled."""
+        lat, lon, h, t = (np.empty(n) for _ in range(4))
+        return cls(t=t, lat=lat, lon=lon, h=h, v_n=np.empty((n, 3)), euler=np.empty((n, 3)))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def block(self, start: int, stop: int) -> TruthStream:
+        """Samples ``start .. stop - 1`` (views, not copies)."""
+        return TruthStream(*(getattr(self, name)[start:stop] for name in _TRUTH_ARRAYS))
+
+    def rows(self, index: NDArray) -> TruthStream:
+        """The samples at the (ascending) indices ``index`` (copies)."""
+        i = np.asarray(index)
+        return TruthStream(
+            self.t[i], self.lat[i], self.lon[i], self.h[i], self.v_n[i], self.euler[i]
+        )
+
+    def span(self) -> tuple[float, float]:
+        """The first and the last time, s."""
+        return float(self.t[0]), float(self.t[-1])
+
+
+_TRUTH_ARRAYS = ("t", "lat", "lon", "h", "v_n", "euler")
+
+
+class ImuSource(Protocol):
+    """What the filter reads of an IMU stream: :class:`ImuStream`, or one stored in a file."""
+
+    def __len__(self) -> int: ...
+    def block(self, start: int, stop: int) -> ImuStream: ...
+    def dt_median(self) -> float: ...
+
+
+class TruthSource(Protocol):
+    """What the filter reads of a truth stream: :class:`TruthStream`, or one stored in a file."""
+
+    def __len__(self) -> int: ...
+    def block(self, start: int, stop: int) -> TruthStream: ...
+    def rows(self, index: NDArray) -> TruthStream: ...
+    def span(self) -> tuple[float, float]: ...
 
 
 @dataclass
@@ -82,8 +146,8 @@ class Streams:
     ``metadata`` maps a name to a JSON-serialisable dict (``profile``, ``errors``, ``run``...).
     """
 
-    imu: ImuStream
-    truth: TruthStream
+    imu: ImuSource
+    truth: TruthSource
     gnss: GnssStream
     baro: BaroStream
     telemetry: dict[str, NDArray] = field(default_factory=dict)
@@ -91,4 +155,5 @@ class Streams:
 
     @property
     def duration(self) -> float:
-        return float(self.truth.t[-1] - self.truth.t[0])
+        first, last = self.truth.span()
+        return last - first

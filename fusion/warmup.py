@@ -80,7 +80,7 @@ def compile_share(share: str) -> None:
 
     from fusion import error_model, kalman, measurements, strapdown
     from fusion import filter_kernel as fk
-    from fusion.filter import KERNEL_CHUNK, Records, kernel_inputs, setup
+    from fusion.filter import KERNEL_CHUNK, Records, chunk_inputs, kernel_inputs, setup
     from fusion.measurements.point import ATT, Point
     from fusion.profile import load_profile
 
@@ -88,7 +88,8 @@ def compile_share(share: str) -> None:
     streams = stationary_streams()
     config = _config()
     su = setup(streams, profile, config)
-    nav, fs, imu, ep, noise, aid = kernel_inputs(streams, profile, config, su)
+    nav, fs, noise, aid = kernel_inputs(streams, profile, config, su)
+    imu, _ = chunk_inputs(streams.imu, su, 0, min(KERNEL_CHUNK, len(su.epochs)))
     n, n_full = len(fs.x), len(fs.acc)
     rec = Records.empty(len(su.epochs), n, False, KERNEL_CHUNK)
     v3, m3, blk = np.empty(3), np.empty((3, 3)), np.empty((10, 3))

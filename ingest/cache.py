@@ -109,6 +109,7 @@ def lookup(path: Path, key: str) -> list[Streams] | None:
     """The streams of every segment of the entry at ``path`` if it reads back whole and every
     segment carries ``key``; else None (to be rebuilt)."""
     from foundation.errors import InputError
+    from ingest.mcap_blocks import HOLD_STEPS
     from ingest.mcap_read import read_mcap, read_metadata
 
     if not path.exists():
@@ -120,7 +121,7 @@ def lookup(path: Path, key: str) -> list[Streams] | None:
             for part in part_metadata(read_metadata(path))
         ):
             return None
-        parts = split_streams(read_mcap(path))
+        parts = split_streams(read_mcap(path, HOLD_STEPS))
     except InputError:  # truncated, damaged or not ours
         return None
     if any(p.metadata.get("run", {}).get("cache_key") != key for p in parts):

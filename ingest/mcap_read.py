@@ -378,13 +378,18 @@ class _Reader:
         return columns
 
 
-def read_mcap(path: str | Path) -> Streams:
+def read_mcap(path: str | Path, hold_steps: int | None = None) -> Streams:
     """Read the streams back from an MCAP file written by :func:`write_mcap`.
 
     Parameters
     ----------
     path : str or Path
         The ``.mcap`` file.
+    hold_steps : int, optional
+        Read the IMU and the truth whole only up to this many IMU steps; a longer flight's
+        come as :class:`ingest.mcap_blocks.StoredImu` and ``StoredTruth``, read a block at a
+        time when the filter asks (a file without the writer's layout is read whole).
+        Default: always whole.
 
     Returns
     -------
@@ -397,7 +402,7 @@ def read_mcap(path: str | Path) -> Streams:
         If the file cannot be opened, is not MCAP, is truncated or damaged, or was not
         written by this version of ``replay ingest``.
     """
-    return _reading(Path(path), _read)
+    return _reading(Path(path), lambda reader: _read(reader, hold_steps))
 
 
 def read_metadata(path: str | Path) -> dict[str, dict]:
@@ -432,6 +437,25 @@ def _reading(path: Path, read: Callable[[_Reader], _T]) -> _T:
             raise reader.fail(f"the MCAP file is damaged ({type(exc).__name__}: {exc}).") from None
 
 
+def _stored(path: Path, summary: Summary, channels: dict, hold_steps: int | None):
+    """(StoredImu, StoredTruth) of a flight longer than ``hold_steps`` whose file has the
+    writer's layout (:mod:`ingest.mcap_blocks`); else None (read whole)."""
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    steps = counts.get(channels[TOPIC_IMU].id, 0)
+    if hold_steps is None or steps <= hold_steps:
+        return None
+    from ingest.mcap_blocks import StoredImu, StoredTruth, stored_layout
+
+    chunks = stored_layout(path, summary, channels)
+    if chunks is None:
+        return None
+    truth = chunks[TOPIC_TRUTH]
+    return (
+        StoredImu(chunks[TOPIC_IMU], 0, steps),
+        StoredTruth(truth, 0, int(truth.starts[-1])),
+    )
+
+
 def _metadata(reader: _Reader) -> dict[str, dict]:
     return {
         record.name: {k: json.loads(v) for k, v in record.metadata.items()}
@@ -439,9 +463,10 @@ def _metadata(reader: _Reader) -> dict[str, dict]:
     }
 
 
-def _read(reader: _Reader) -> Streams:
+def _read(reader: _Reader, hold_steps: int | None = None) -> Streams:
     summary = reader.summary()
     channels = reader.channels(summary)
+    stored = _stored(reader.path, summary, channels, hold_steps)
     wanted = {
         TOPIC_IMU: IMU_DTYPE,
         TOPIC_TRUTH: TRUTH_DTYPE,
@@ -449,6 +474,8 @@ def _read(reader: _Reader) -> Streams:
         TOPIC_GNSS_VELOCITY: GNSS_VELOCITY_DTYPE,
         TOPIC_BARO: BARO_DTYPE,
     }
+    if stored is not None:
+        del wanted[TOPIC_IMU], wanted[TOPIC_TRUTH]
     outputs = dict(_OUTPUTS)
     columns: list[str] = []
     if TOPIC_TELEMETRY in channels:
@@ -465,7 +492,6 @@ def _read(reader: _Reader) -> Streams:
         summary, {channels[t].id: (t, d, outputs[t]) for t, d in wanted.items()}
     )
     out = {t: got[channels[t].id] for t in wanted}
-    imu, tru = out[TOPIC_IMU], out[TOPIC_TRUTH]
     fix, vel, baro = out[TOPIC_GNSS_FIX], out[TOPIC_GNSS_VELOCITY], out[TOPIC_BARO]
     if not np.array_equal(fix.t, vel.t):
         raise reader.fail(
@@ -484,16 +510,22 @@ def _read(reader: _Reader) -> Streams:
     metadata = _metadata(reader)
 
     sigma_pos_enu = np.sqrt(fix.arrays["covariance"][:, COVARIANCE_DIAGONAL])
-    return Streams(
-        imu=ImuStream(t=imu.t, **imu.arrays),
-        truth=TruthStream(
+    if stored is not None:
+        imu_stream, truth_stream = stored
+    else:
+        imu, tru = out[TOPIC_IMU], out[TOPIC_TRUTH]
+        imu_stream = ImuStream(t=imu.t, **imu.arrays)
+        truth_stream = TruthStream(
             t=tru.t,
             lat=np.radians(tru.arrays["lat_deg"]),
             lon=np.radians(tru.arrays["lon_deg"]),
             h=tru.arrays["h"],
             v_n=tru.arrays["v_n"],
             euler=tru.arrays["euler"],
-        ),
+        )
+    return Streams(
+        imu=imu_stream,
+        truth=truth_stream,
         gnss=GnssStream(
             t=fix.t,
             lat=np.radians(fix.arrays["lat_deg"]),

@@ -20,6 +20,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+import threading
 import zlib
 from collections import deque
 from collections.abc import Callable, Collection, Iterator, Mapping
@@ -104,7 +105,7 @@ from ingest.mcap_schema import (
     seconds_to_ns,
 )
 
-__all__ = ["as_stored", "stored_angles", "stored_times", "write_mcap"]
+__all__ = ["BlockFeed", "as_stored", "stored_angles", "stored_times", "write_mcap"]
 
 # --------------------------------------------------------------------------------------------
 # Writing
@@ -148,6 +149,17 @@ class _Topic:
     constants: dict[str, object] = field(default_factory=dict)  # field -> value for every row
     metadata: dict[str, str] = field(default_factory=dict)
     channel_id: int = 0
+    feed: tuple[BlockFeed, str] | None = None  # (its feed, which of its topics) if fed
+
+    def ready(self, stop: int) -> None:
+        """Rows before ``stop`` can be read (a fed topic has them made)."""
+        if self.feed is not None:
+            self.feed[0].ready(self.feed[1], stop)
+
+    def release(self, below: int) -> None:
+        """Rows before ``below`` are written (a fed topic lets them go)."""
+        if self.feed is not None:
+            self.feed[0].release(self.feed[1], below)
 
     def records(self, start: int, stop: int) -> NDArray:
         """Message records ``start:stop`` of this topic, ready to go into a chunk."""
@@ -190,46 +202,12 @@ def _check_shape(what: str, value: NDArray, shape: tuple[int, ...]) -> NDArray:
 
 def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
     """Every channel of the file, with its sources checked against the stream layout."""
-    imu, tru, gnss, baro = streams.imu, streams.truth, streams.gnss, streams.baro
-    k, m, g, b = len(imu.t), len(tru.t), len(gnss.t), len(baro.t)
-    topics = [
-        _Topic(
-            TOPIC_IMU,
-            IMU_SCHEMA,
-            IMU_DEF,
-            IMU_DTYPE,
-            _times_ns(imu.t, "imu.t"),
-            {
-                "dt_s": _check_shape("imu.dt", imu.dt, (k,)),
-                "delta_theta_rad": _check_shape("imu.dtheta", imu.dtheta, (k, 3)),
-                "delta_velocity_mps": _check_shape("imu.dvel", imu.dvel, (k, 3)),
-            },
-        ),
-    ]
-    v_n = _check_shape("truth.v_n", tru.v_n, (m, 3))
-    euler = _check_shape("truth.euler", tru.euler, (m, 3))
-    topics.append(
-        _Topic(
-            TOPIC_TRUTH,
-            TRUTH_SCHEMA,
-            TRUTH_DEF,
-            TRUTH_DTYPE,
-            _times_ns(tru.t, "truth.t"),
-            dict(
-                zip(
-                    _TRUTH_FIELDS,
-                    (
-                        _degrees("truth.lat", tru.lat, m),
-                        _degrees("truth.lon", tru.lon, m),
-                        _check_shape("truth.h", tru.h, (m,)),
-                        *v_n.T,
-                        *euler.T,
-                    ),
-                    strict=True,
-                )
-            ),
-        )
-    )
+    gnss, baro = streams.gnss, streams.baro
+    g, b = len(gnss.t), len(baro.t)
+    if isinstance(streams.imu, BlockFeed):
+        topics = streams.imu.topics()
+    else:
+        topics = _flight_topics(streams.imu, streams.truth)
     sigma_pos_enu = nhe2enu(_check_shape("gnss.sigma_pos", gnss.sigma_pos, (g, 3)))
     covariance = np.zeros((g, COVARIANCE_SIZE))
     covariance[:, COVARIANCE_DIAGONAL] = sigma_pos_enu**2
@@ -282,6 +260,164 @@ def _topics(streams: Streams, telemetry_t: NDArray | None) -> list[_Topic]:
     )
     topics.append(_telemetry_topic(streams.telemetry, telemetry_t))
     return topics
+
+
+def _flight_topics(imu: ImuStream, tru: TruthStream) -> list[_Topic]:
+    """The ``/imu`` and ``/truth`` channels of streams held whole."""
+    k, m = len(imu.t), len(tru.t)
+    v_n = _check_shape("truth.v_n", tru.v_n, (m, 3))
+    euler = _check_shape("truth.euler", tru.euler, (m, 3))
+    return [
+        _imu_topic(
+            _times_ns(imu.t, "imu.t"),
+            _check_shape("imu.dt", imu.dt, (k,)),
+            _check_shape("imu.dtheta", imu.dtheta, (k, 3)),
+            _check_shape("imu.dvel", imu.dvel, (k, 3)),
+        ),
+        _truth_topic(
+            _times_ns(tru.t, "truth.t"),
+            _degrees("truth.lat", tru.lat, m),
+            _degrees("truth.lon", tru.lon, m),
+            _check_shape("truth.h", tru.h, (m,)),
+            *v_n.T,
+            *euler.T,
+        ),
+    ]
+
+
+def _imu_topic(ns: _PerChunk, dt, dtheta, dvel) -> _Topic:
+    columns = {"dt_s": dt, "delta_theta_rad": dtheta, "delta_velocity_mps": dvel}
+    return _Topic(TOPIC_IMU, IMU_SCHEMA, IMU_DEF, IMU_DTYPE, ns, columns)
+
+
+def _truth_topic(ns: _PerChunk, *columns) -> _Topic:
+    fields = dict(zip(_TRUTH_FIELDS, columns, strict=True))
+    return _Topic(TOPIC_TRUTH, TRUTH_SCHEMA, TRUTH_DEF, TRUTH_DTYPE, ns, fields)
+
+
+class BlockFeed:
+    """The ``/imu`` and ``/truth`` of a flight made block by block as the writer asks for them
+    (:func:`ingest.pipeline.synthesis`), and let go once their chunks are encoded: the file is
+    written without the flight's 100 Hz streams in memory (a few blocks of them at a time).
+
+    Parameters
+    ----------
+    blocks : iterator of (first step, truth block, IMU block), in order; the truth's blocks
+        hold one sample more at the flight's end (:class:`ingest.pipeline.Synthesis`)
+    steps : the IMU steps of the flight (the truth has one more sample)
+    count : how many blocks make it (a progress bar's length)
+    times : ``times(a, b)``, the truth's times of samples ``a .. b - 1`` (s, as stored), known
+        before the blocks are made: the chunk plan needs them first
+    """
+
+    def __init__(
+        self,
+        blocks: Iterator[tuple],
+        steps: int,
+        count: int,
+        times: Callable[[int, int], NDArray],
+    ) -> None:
+        from ingest.mcap_blocks import DtCounts
+
+        self.steps, self.count, self.dt_counts = steps, count, DtCounts()
+        self.on_block: Callable[[], None] | None = None  # called after each block is made
+        self._source, self._times = blocks, times
+        self._held: deque = deque()  # (first step, truth block, IMU block)
+        self._made = 0  # steps made so far
+        self._wanted = {"imu": 0, "truth": 0}  # the first row either topic still needs
+        self._lock = threading.Lock()  # the encoding threads read while this one adds
+
+    def __len__(self) -> int:
+        return self.steps
+
+    def topics(self) -> list[_Topic]:
+        n = self.steps
+        if n and not 0 <= self._times(0, 1)[0] <= self._times(n, n + 1)[0] < MAX_NS / NS_PER_S:
+            raise ValueError("truth.t must be finite, in [0, 104 days) s: cannot write MCAP.")
+        imu = _FedRows(self, "imu", n, lambda a, b: self._times(a + 1, b + 1))
+        tru = _FedRows(self, "truth", n + 1, self._times)
+        topics = [
+            _imu_topic(_PerChunk(seconds_to_ns, imu), imu.column("dt"), imu.column("dtheta"),
+                       imu.column("dvel")),
+            _truth_topic(
+                _PerChunk(seconds_to_ns, tru),
+                _PerChunk(_stored_degrees, tru.column("lat")),
+                _PerChunk(_stored_degrees, tru.column("lon")),
+                tru.column("h"),
+                *(tru.column("v_n", i) for i in range(3)),
+                *(tru.column("euler", i) for i in range(3)),
+            ),
+        ]  # fmt: skip
+        for topic, kind in zip(topics, ("imu", "truth"), strict=True):
+            topic.feed = (self, kind)
+        return topics
+
+    def ready(self, kind: str, stop: int) -> None:
+        """Make blocks until rows ``.. stop - 1`` of ``kind`` are held (this thread only)."""
+        while self._made < self.steps and self._made < stop:
+            start, truth, imu = next(self._source)
+            self.dt_counts.add(imu.dt)
+            with self._lock:
+                self._held.append((start, truth, imu))
+            self._made = start + len(imu)
+            if self.on_block is not None:
+                self.on_block()
+
+    def release(self, kind: str, below: int) -> None:
+        """Rows of ``kind`` before ``below`` are written: blocks neither topic needs go."""
+        with self._lock:
+            self._wanted[kind] = max(self._wanted[kind], below)
+            low = min(self._wanted.values())
+            while self._held and self._held[0][0] + len(self._held[0][2]) <= low:
+                self._held.popleft()
+
+    def rows(self, kind: str, name: str, component: int | None, a: int, b: int) -> NDArray:
+        """Rows ``a .. b - 1`` of field ``name`` (column ``component``) of ``kind``."""
+        with self._lock:
+            parts = []
+            for start, truth, imu in self._held:
+                values = getattr(truth if kind == "truth" else imu, name)
+                lo, hi = max(a - start, 0), min(b - start, len(values))
+                if hi > lo:
+                    parts.append(values[lo:hi] if component is None else values[lo:hi, component])
+        out = np.concatenate(parts) if len(parts) != 1 else parts[0]
+        if len(out) != b - a:
+            raise RuntimeError(f"{kind} rows {a}-{b} were let go before they were written")
+        return out
+
+
+@dataclass(frozen=True)
+class _FedRows:
+    """One topic of a :class:`BlockFeed`: its times (s) sliced as an array is, its columns."""
+
+    feed: BlockFeed
+    kind: str
+    n: int
+    times: Callable[[int, int], NDArray]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, rows: slice) -> NDArray:
+        a, b, _ = rows.indices(self.n)
+        return self.times(a, b)
+
+    def column(self, name: str, component: int | None = None) -> _FedColumn:
+        return _FedColumn(self, name, component)
+
+
+@dataclass(frozen=True)
+class _FedColumn:
+    rows: _FedRows
+    name: str
+    component: int | None
+
+    def __len__(self) -> int:
+        return self.rows.n
+
+    def __getitem__(self, rows: slice) -> NDArray:
+        a, b, _ = rows.indices(self.rows.n)
+        return self.rows.feed.rows(self.rows.kind, self.name, self.component, a, b)
 
 
 def _telemetry_topic(telemetry: Mapping[str, NDArray], telemetry_t: NDArray | None) -> _Topic:
@@ -371,14 +507,27 @@ def _encoded_chunks(topics: list[_Topic], plan: list, compression: str) -> Itera
         raw = rec.view(np.uint8)
         return order, rec, _compress(raw, compression), zlib.crc32(raw)
 
+    # a fed topic's rows are made here, before its chunk is handed to a thread, and let go
+    # once no chunk of it still waiting to be encoded starts before them
+    waiting: dict[int, deque] = {order: deque() for order in range(len(topics))}
+
+    def done(order: int, stop: int, future) -> tuple:
+        encoded = future.result()
+        waiting[order].popleft()
+        topics[order].release(waiting[order][0] if waiting[order] else stop)
+        return encoded
+
     with ThreadPoolExecutor(max_workers=2) as pool:
         pending: deque = deque()
         for item in plan:
-            pending.append(pool.submit(encode, item))
+            _, order, start, stop = item
+            topics[order].ready(stop)
+            waiting[order].append(start)
+            pending.append((order, stop, pool.submit(encode, item)))
             if len(pending) > ENCODE_AHEAD:
-                yield pending.popleft().result()
+                yield done(*pending.popleft())
         while pending:
-            yield pending.popleft().result()
+            yield done(*pending.popleft())
 
 
 def _write_file(
@@ -419,12 +568,18 @@ def _write_file(
 
     # Each topic is cut into chunks of about CHUNK_TARGET_BYTES; the chunks of all topics are
     # then written in order of their first log time so the file reads roughly in time order.
-    plan = []
+    plan, extremes = [], []
     for order, topic in enumerate(topics):
         per_chunk = max(1, CHUNK_TARGET_BYTES // topic.dtype.itemsize)
+        lows, highs = [], []
         for start in range(0, len(topic.ns), per_chunk):
             stop = min(start + per_chunk, len(topic.ns))
-            plan.append((topic.ns.extremes(slice(start, stop))[0], order, start, stop))
+            low, high = topic.ns.extremes(slice(start, stop))
+            plan.append((low, order, start, stop))
+            lows.append(low)
+            highs.append(high)
+        if lows:  # the topic's first and last log times, from its chunks'
+            extremes.append((min(lows), max(highs)))
     plan.sort()
 
     chunk_indexes = []
@@ -466,7 +621,6 @@ def _write_file(
     # The data section CRC is optional (0 = not computed), as with the mcap library's default.
     out.write(_record_bytes(DataEnd(data_section_crc=0)))
 
-    extremes = [t.ns.extremes() for t in topics if len(t.ns)]
     statistics = Statistics(
         message_count=sum(counts.values()),
         schema_count=len(schemas),
@@ -614,18 +768,19 @@ def as_stored(streams: Streams, stored: Collection[str] = ()) -> Streams:
         # no copy where none is needed: for 11 h at 100 Hz a copy of the streams is ~0.55 GB
         return np.ascontiguousarray(x, dtype=np.float64)
 
-    imu, tru = streams.imu, streams.truth
-    t = f8 if "imu" in stored else stored_times
-    imu = ImuStream(t=t(imu.t), dt=f8(imu.dt), dtheta=f8(imu.dtheta), dvel=f8(imu.dvel))
-    t, angle = (f8, f8) if "truth" in stored else (stored_times, stored_angles)
-    truth = TruthStream(
-        t=t(tru.t),
-        lat=angle(tru.lat),
-        lon=angle(tru.lon),
-        h=f8(tru.h),
-        v_n=f8(tru.v_n),
-        euler=f8(tru.euler),
-    )
+    imu, truth = streams.imu, streams.truth
+    if not isinstance(imu, BlockFeed):  # a feed makes them as stored
+        t = f8 if "imu" in stored else stored_times
+        imu = ImuStream(t=t(imu.t), dt=f8(imu.dt), dtheta=f8(imu.dtheta), dvel=f8(imu.dvel))
+        t, angle = (f8, f8) if "truth" in stored else (stored_times, stored_angles)
+        truth = TruthStream(
+            t=t(truth.t),
+            lat=angle(truth.lat),
+            lon=angle(truth.lon),
+            h=f8(truth.h),
+            v_n=f8(truth.v_n),
+            euler=f8(truth.euler),
+        )
     gnss, baro = streams.gnss, streams.baro
     return Streams(
         imu=imu,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -22,7 +23,7 @@ from ingest.attitude import derive_attitude
 from ingest.cache import columns_digest
 from ingest.gnss import simulate_gnss
 from ingest.imu import ImuSimulator, draw_errors
-from ingest.mcap_write import as_stored, stored_angles, stored_times
+from ingest.mcap_write import BlockFeed, as_stored, stored_angles, stored_times, write_mcap
 from ingest.reconstruction import Reconstruction, reconstruct
 from ingest.trajectory import FitSettings, Trajectory
 
@@ -133,42 +134,101 @@ def _blocks(steps: int) -> list[slice]:
     ]
 
 
-def _empty_truth(traj: Trajectory, rate_hz: float) -> TruthStream:
-    """The truth's arrays over the grid, its times already as an MCAP stores them
-    (:func:`ingest.mcap_write.stored_times`), the rest to be filled by :func:`_motion_block`."""
-    n = _steps(traj, rate_hz) + 1
-    t = np.empty(n)
-    for sl in _blocks(n):
-        t[sl] = stored_times(_epochs(traj, rate_hz, sl.start, sl.stop))
-    lat, lon, h = (np.empty(n) for _ in range(3))
-    return TruthStream(t=t, lat=lat, lon=lon, h=h, v_n=np.empty((n, 3)), euler=np.empty((n, 3)))
+def _fill(whole: TruthStream, start: int, part: TruthStream) -> None:
+    """Copy the block ``part`` into ``whole`` from sample ``start``."""
+    for name, values in vars(part).items():
+        getattr(whole, name)[start : start + len(values)] = values
 
 
-def _motion_block(
-    traj: Trajectory, truth: TruthStream, sl: slice, grid: NDArray
-) -> tuple[NDArray, NDArray]:
-    """Fill the truth of the steps ``sl`` (the last block also the end), its angles as an MCAP
-    stores them (:func:`ingest.mcap_write.stored_angles`); their ideal increments. ``grid``:
-    the epochs ``sl.start .. sl.stop`` (:func:`_epochs`)."""
-    steps = len(truth.t) - 1
-    nav = traj.navigation(grid[:-1] if sl.stop < steps else grid)
-    end = sl.stop if sl.stop < steps else steps + 1
-    truth.lat[sl.start : end] = stored_angles(nav[:, 0])
-    truth.lon[sl.start : end] = stored_angles(nav[:, 1])
-    truth.h[sl.start : end] = nav[:, 2]
-    truth.v_n[sl.start : end], truth.euler[sl.start : end] = nav[:, 3:6], nav[:, 6:9]
-    return traj.increments(grid)
+def _truth_block(traj: Trajectory, rate_hz: float, sl: slice, steps: int, grid: NDArray):
+    """The truth of the steps ``sl`` (the last block also the end), its times and angles as an
+    MCAP stores them (:func:`ingest.mcap_write.stored_times`, ``stored_angles``); ``grid``: the
+    epochs ``sl.start .. sl.stop`` (:func:`_epochs`)."""
+    last = sl.stop >= steps
+    nav = traj.navigation(grid if last else grid[:-1])
+    return TruthStream(
+        t=stored_times(grid if last else grid[:-1]),
+        lat=stored_angles(nav[:, 0]),
+        lon=stored_angles(nav[:, 1]),
+        h=nav[:, 2],
+        v_n=nav[:, 3:6],
+        euler=nav[:, 6:9],
+    )
 
 
 def motion_grid(traj: Trajectory, rate_hz: float) -> MotionGrid:
     """Truth and ideal increments at ``rate_hz``, the same blocks as :func:`synthesise`."""
-    truth = _empty_truth(traj, rate_hz)
+    truth = TruthStream.empty(_steps(traj, rate_hz) + 1)
     steps = len(truth.t) - 1
     dtheta, dvel = np.empty((steps, 3)), np.empty((steps, 3))
     for sl in _blocks(steps):
         grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
-        dtheta[sl], dvel[sl] = _motion_block(traj, truth, sl, grid)
+        _fill(truth, sl.start, _truth_block(traj, rate_hz, sl, steps, grid))
+        dtheta[sl], dvel[sl] = traj.increments(grid)
     return MotionGrid(truth, dtheta, dvel)
+
+
+@dataclass
+class Synthesis:
+    """One seed's synthesis, to be run block by block: the drawn ``errors``, the generator the
+    GNSS is drawn with next, the flight's ``steps`` and ``blocks``, an iterator of (the first
+    step, the truth block, the IMU block), in order; the truth's blocks hold one more sample
+    at the end, the last step's end."""
+
+    errors: dict[str, NDArray]
+    rng_gnss: np.random.Generator
+    steps: int
+    blocks: Iterator[tuple[int, TruthStream, ImuStream]]
+
+    def feed(self, traj: Trajectory, rate_hz: float) -> BlockFeed:
+        """The blocks as the MCAP writer takes them, made while it writes."""
+
+        def times(a: int, b: int) -> NDArray:
+            return stored_times(_epochs(traj, rate_hz, a, b))
+
+        return BlockFeed(self.blocks, self.steps, len(_blocks(self.steps)), times)
+
+
+def synthesis(
+    traj: Trajectory,
+    profile: Profile,
+    seed: int,
+    rate_hz: float,
+    motion: MotionGrid | None = None,
+    advance: Callable[[], None] | None = None,
+) -> Synthesis:
+    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block, in
+    the form an MCAP stores them (:func:`ingest.mcap_write.as_stored`); each block's motion is
+    computed, used and dropped. ``motion`` (:func:`motion_grid` of ``traj`` at ``rate_hz``)
+    gives the truth and the ideal increments already computed: the same blocks, views of it.
+    ``advance()`` is called after each block (a progress bar)."""
+    rng_errors, rng_noise, rng_gnss = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    )
+    errors = draw_errors(profile, rng_errors)
+    sim = ImuSimulator(profile, errors, rng_noise)
+    steps = _steps(traj, rate_hz)
+
+    def blocks() -> Iterator[tuple[int, TruthStream, ImuStream]]:
+        for sl in _blocks(steps):  # the noise is drawn block by block: the same for every flight
+            grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
+            dt = np.diff(grid)  # from the grid itself, not from its stored (ns) times
+            if motion is None:
+                truth = _truth_block(traj, rate_hz, sl, steps, grid)
+                ideal_th, ideal_dv = traj.increments(grid)
+            else:
+                truth = motion.truth.block(sl.start, sl.stop + (sl.stop >= steps))
+                ideal_th, ideal_dv = motion.dtheta[sl], motion.dvel[sl]
+            dtheta, dvel = sim.apply(ideal_th, ideal_dv, dt)
+            yield (
+                sl.start,
+                truth,
+                ImuStream(t=stored_times(grid[1:]), dt=dt, dtheta=dtheta, dvel=dvel),
+            )
+            if advance is not None:
+                advance()
+
+    return Synthesis(errors, rng_gnss, steps, blocks())
 
 
 def synthesise(
@@ -179,34 +239,21 @@ def synthesise(
     stages: Stages | None = None,
     motion: MotionGrid | None = None,
 ) -> tuple[TruthStream, ImuStream, dict[str, NDArray], np.random.Generator]:
-    """Truth at ``rate_hz`` and the IMU's increments with the drawn errors, block by block,
-    in the form an MCAP stores them (:func:`ingest.mcap_write.as_stored`).
-
-    ``motion`` (:func:`motion_grid` of ``traj`` at ``rate_hz``) gives the truth and the ideal
-    increments already computed: the same streams, the truth's arrays shared with it. Without
-    it each block's motion is computed, used and dropped (no more memory than the streams)."""
-    rng_errors, rng_noise, rng_gnss = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
-    )
-    errors = draw_errors(profile, rng_errors)
-    sim = ImuSimulator(profile, errors, rng_noise)
-    truth = _empty_truth(traj, rate_hz) if motion is None else motion.truth
-    steps = len(truth.t) - 1
-    dtheta, dvel, dt = np.empty((steps, 3)), np.empty((steps, 3)), np.empty(steps)
-    blocks = _blocks(steps)
+    """:func:`synthesis` held whole: (truth, IMU, drawn errors, the GNSS's generator). With
+    ``motion``, the truth is its own arrays."""
     stages = stages or Stages(quiet=True)
-    with stages.stage("IMU synthesis", len(blocks)) as advance:
-        for sl in blocks:  # the noise is drawn block by block: the same blocks for every flight
-            grid = _epochs(traj, rate_hz, sl.start, sl.stop + 1)
-            dt[sl] = np.diff(grid)  # from the grid itself, not from its stored (ns) times
+    steps = _steps(traj, rate_hz)
+    truth = TruthStream.empty(_steps(traj, rate_hz) + 1) if motion is None else motion.truth
+    dt, dtheta, dvel = np.empty(steps), np.empty((steps, 3)), np.empty((steps, 3))
+    with stages.stage("IMU synthesis", len(_blocks(steps))) as advance:
+        syn = synthesis(traj, profile, seed, rate_hz, motion, advance)
+        for start, truth_block, imu_block in syn.blocks:
             if motion is None:
-                ideal_th, ideal_dv = _motion_block(traj, truth, sl, grid)
-            else:
-                ideal_th, ideal_dv = motion.dtheta[sl], motion.dvel[sl]
-            dtheta[sl], dvel[sl] = sim.apply(ideal_th, ideal_dv, dt[sl])
-            advance()
-    imu = ImuStream(t=truth.t[1:], dt=dt, dtheta=dtheta, dvel=dvel)
-    return truth, imu, errors, rng_gnss
+                _fill(truth, start, truth_block)
+            sl = slice(start, start + len(imu_block))
+            dt[sl], dtheta[sl], dvel[sl] = imu_block.dt, imu_block.dtheta, imu_block.dvel
+    imu = ImuStream(t=truth.t[1:], dt=dt, dtheta=dtheta, dvel=dvel)  # stamped at each end
+    return truth, imu, syn.errors, syn.rng_gnss
 
 
 def errors_metadata(errors: dict[str, NDArray]) -> dict[str, float]:
@@ -226,8 +273,11 @@ def build_streams(
     settings: FitSettings = FitSettings(),
     stages: Stages | None = None,
     reuse: bool = False,
+    stream: bool = False,
 ) -> tuple[Streams, IngestReport]:
-    """Everything ingest computes, in memory.
+    """Everything ingest computes, in memory; with ``stream``, the IMU and the truth are a
+    :class:`ingest.mcap_write.BlockFeed` instead, made block by block as :func:`write` writes
+    them (for a flight too long to hold, :data:`ingest.mcap_blocks.HOLD_STEPS`).
 
     ``reuse=True`` (the workers of compare and sweep, one task per seed) keeps the seed-free
     part -- the reconstructed motion and :func:`motion_grid` -- of the last flight, fit
@@ -258,10 +308,15 @@ def build_streams(
         with stages.stage("truth and ideal increments", 1):
             motion = motion_grid(traj, rate_hz)
         _keep(key, _Motion(traj, fit, motion))
-    truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages, motion)
+    if stream:
+        syn = synthesis(traj, profile, seed, rate_hz, motion)
+        imu = truth = syn.feed(traj, rate_hz)
+        errors, rng_gnss = syn.errors, syn.rng_gnss
+    else:
+        truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages, motion)
     with stages.stage("GNSS synthesis", 1):
         gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
-    report.steps = len(imu.t)
+    report.steps = len(imu)
     metadata = {
         "run": {
             "tool": "replay",
@@ -356,7 +411,6 @@ def ingest(
 ) -> tuple[Streams, IngestReport]:
     """Read ``csv``, synthesise the streams, write them to ``out`` (default: beside the input)."""
     from foundation.atomic import refuse_input_as_output
-    from ingest.mcap_write import write_mcap
     from ingest.telemetry import read_telemetry
 
     out = Path(out) if out is not None else Path(csv).with_suffix(".mcap")
@@ -365,9 +419,9 @@ def ingest(
     with stages.stage("CSV read", 1):
         tel = read_telemetry(csv, columns)
     profile = load_profile(imu)
-    streams, report = build_streams(tel, profile, seed, rate_hz, stages=stages)
-    with stages.stage("MCAP write", 1):
-        write_mcap(out, streams, telemetry_t=tel.t)
+    stream = _too_long(tel, rate_hz)
+    streams, report = build_streams(tel, profile, seed, rate_hz, stages=stages, stream=stream)
+    streams = write(out, streams, tel.t, stages)
     report.output, report.output_bytes = out, out.stat().st_size
     report.timings = dict(stages.timings)
     return streams, report
@@ -395,7 +449,6 @@ def ingest_segments(
     ``cache_key`` goes into each segment's ``run`` metadata (:mod:`ingest.cache`); ``aircraft``
     picks one aircraft of a file holding several (:func:`ingest.telemetry.read_telemetry`).
     """
-    from ingest.mcap_write import write_mcap
     from ingest.segments import join_streams, split_segments
     from ingest.telemetry import read_telemetry
     from ingest.ulog import detect_format, read_imu_log
@@ -412,8 +465,12 @@ def ingest_segments(
         profile = load_profile(imu)
         n = len(segments)
         _refuse_outputs(source, [out], force)
+        # one segment too long to hold is written block by block (several are joined whole)
+        stream = n == 1 and _too_long(segments[0], rate_hz)
         for i, seg in enumerate(segments):
-            streams, report = build_streams(seg, profile, seed + i, rate_hz, stages=stages)
+            streams, report = build_streams(
+                seg, profile, seed + i, rate_hz, stages=stages, stream=stream
+            )
             streams.metadata["run"] |= {
                 "segment": i + 1,
                 "segments": n,
@@ -432,14 +489,42 @@ def ingest_segments(
         parts.append((streams, report, None))
     joined = join_streams([streams for streams, _, _ in parts])
     times = [tel_t for _, _, tel_t in parts]
-    with stages.stage("MCAP write", 1):
-        write_mcap(out, joined, telemetry_t=None if times[0] is None else np.concatenate(times))
+    written = write(out, joined, None if times[0] is None else np.concatenate(times), stages)
+    if len(parts) == 1:
+        parts = [(written, parts[0][1], None)]
     results = []
     for streams, report, _ in parts:
         report.output, report.output_bytes = out, out.stat().st_size
         report.timings = dict(stages.timings)
         results.append((streams, report))
     return results
+
+
+def _too_long(tel: Telemetry, rate_hz: float) -> bool:
+    """Whether the flight of ``tel`` at ``rate_hz`` has more steps than a run holds whole."""
+    from ingest.mcap_blocks import HOLD_STEPS
+
+    return float(tel.t[-1] - tel.t[0]) * rate_hz > HOLD_STEPS
+
+
+def write(out: Path, streams: Streams, telemetry_t: NDArray | None, stages: Stages) -> Streams:
+    """Write the MCAP of ``streams``; streams whose IMU and truth are made as they are written
+    (:func:`build_streams` with ``stream``) come back with them read from the file, a block at
+    a time (:mod:`ingest.mcap_blocks`)."""
+    from ingest.mcap_read import read_mcap
+
+    feed = streams.imu if isinstance(streams.imu, BlockFeed) else None
+    if feed is None:
+        with stages.stage("MCAP write", 1):
+            write_mcap(out, streams, telemetry_t=telemetry_t)
+        return streams
+    with stages.stage("IMU synthesis + MCAP write", feed.count) as advance:
+        feed.on_block = advance
+        write_mcap(out, streams, telemetry_t=telemetry_t)
+    stored = read_mcap(out, hold_steps=0)
+    if hasattr(stored.imu, "median"):  # the median the feed saw, so as not to read it again
+        stored.imu.median = feed.dt_counts.median()
+    return dataclasses.replace(streams, imu=stored.imu, truth=stored.truth)
 
 
 def _refuse_outputs(source: Path, paths: list[Path], force: bool) -> None:

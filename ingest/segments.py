@@ -154,8 +154,8 @@ def join_streams(parts: list[Streams]) -> Streams:
     listing = [
         {
             "counts": {
-                "imu": len(p.imu.t),
-                "truth": len(p.truth.t),
+                "imu": len(p.imu),
+                "truth": len(p.truth),
                 "gnss": len(p.gnss.t),
                 "baro": len(p.baro.t),
                 "telemetry": len(next(iter(p.telemetry.values()), ())),
@@ -176,7 +176,10 @@ def join_streams(parts: list[Streams]) -> Streams:
 
 
 def _cut(stream, sl: slice):
-    """A stream dataclass with every array sliced."""
+    """A stream dataclass with every array sliced (a stored stream, :mod:`ingest.mcap_blocks`,
+    cuts itself)."""
+    if hasattr(stream, "cut"):
+        return stream.cut(sl)
     return type(stream)(**{f.name: getattr(stream, f.name)[sl] for f in dataclasses.fields(stream)})
 
 

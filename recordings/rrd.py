@@ -54,7 +54,7 @@ from recordings import (
     nav_path,
 )
 from recordings import blueprint as bp
-from recordings.series import lines, send_series, time_columns, utc_clock
+from recordings.series import lines, send_rows, send_series, time_columns, utc_clock
 from recordings.tensors import TENSOR_DTYPE, send_tensors
 
 #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
@@ -583,9 +583,7 @@ def log_map(rec: rr.RecordingStream, run: RunResult) -> None:
     for name, track, color in (("truth", truth, bp.TRUTH), ("estimate", est, bp.ESTIMATE)):
         path = f"{MAP}/aircraft/{name}"
         rec.log(path, rr.GeoPoints.from_fields(colors=color, radii=bp.AIRCRAFT_RADIUS), static=True)
-        rec.send_columns(
-            path, indexes=time_columns(run.t), columns=rr.GeoPoints.columns(positions=track)
-        )
+        send_rows(rec, path, run.t, lambda rows, tr=track: rr.GeoPoints.columns(positions=tr[rows]))
 
 
 def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
@@ -600,7 +598,10 @@ def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
     )
     rec.log(ATTITUDE_BODY, outline, static=True)
     rec.log(ATTITUDE_AXES, axes, static=True)
-    c_nb = euler2mat(run.estimate.euler)
-    rec.send_columns(
-        ATTITUDE_BODY, indexes=time_columns(run.t), columns=rr.Transform3D.columns(mat3x3=c_nb)
+    euler = run.estimate.euler
+    send_rows(
+        rec,
+        ATTITUDE_BODY,
+        run.t,
+        lambda rows: rr.Transform3D.columns(mat3x3=euler2mat(euler[rows])),
     )

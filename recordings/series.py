@@ -1,14 +1,15 @@
 """The time axes of a recording and the scalar series every writer logs on them
 (:mod:`recordings.rrd`, :mod:`recordings.smoother`, :mod:`recordings.studies`,
 :mod:`recordings.tensors`): ``flight_time`` and, when the flight's UTC start is known, ``utc``;
-a series is one ``send_columns`` call per entity with a static style."""
+a series is sent with ``send_columns`` (a few thousand rows a call, :func:`send_rows`) on
+an entity with a static style."""
 
 from __future__ import annotations
 
 import contextlib
 import contextvars
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 import rerun as rr
@@ -18,6 +19,11 @@ from recordings import TIMELINE, UTC_TIMELINE
 from recordings import blueprint as bp
 
 NANOSECONDS = 1_000_000_000
+
+#: rows per ``send_columns`` call: rerun holds a call's columns, converted, until its file
+#: writer has taken them, so a long flight's series go in parts (a 24 h run's recording peaked
+#: ~100 MB higher with every series sent whole)
+ROWS_PER_SEND = 8192
 
 
 #: UTC of ``flight_time`` 0 (ns since 1970) while a run whose start is known is written
@@ -65,10 +71,26 @@ def send_series(
     """Log ``values`` (S,) or (S, k) as k float64 series on one entity, styled by ``style``."""
     values = np.asarray(values, dtype=np.float64)
     rec.log(path, style, static=True)
-    columns = rr.Scalars.columns(scalars=values.reshape(-1))
-    if values.ndim == 2:
-        columns = columns.partition(lengths=np.full(len(t), values.shape[1]))
-    rec.send_columns(path, indexes=time_columns(t), columns=columns)
+
+    def columns(rows: slice):
+        part = values[rows]
+        scalars = rr.Scalars.columns(scalars=part.reshape(-1))
+        if part.ndim == 2:
+            return scalars.partition(lengths=np.full(len(part), part.shape[1]))
+        return scalars
+
+    send_rows(rec, path, t, columns)
+
+
+def send_rows(
+    rec: rr.RecordingStream, path: str, t: NDArray, columns: Callable[[slice], object]
+) -> None:
+    """``send_columns`` of the rows at times ``t`` (s), :data:`ROWS_PER_SEND` at a time;
+    ``columns(rows)`` gives the columns of the rows ``rows`` (a slice). No rows: one empty call,
+    as a whole send would make."""
+    for a in range(0, max(len(t), 1), ROWS_PER_SEND):
+        rows = slice(a, a + ROWS_PER_SEND)
+        rec.send_columns(path, indexes=time_columns(t[rows]), columns=columns(rows))
 
 
 def lines(

@@ -83,13 +83,14 @@ def load_segments(
     ingest`` makes an MCAP of it)."""
     from ingest import cache
     from ingest.log_streams import check_heading
+    from ingest.mcap_blocks import HOLD_STEPS
     from ingest.mcap_read import read_mcap
     from ingest.segments import split_streams
     from ingest.ulog import detect_format, read_imu_log
 
     if source.suffix.lower() == ".mcap" and fmt == "auto":
         with stages.stage("MCAP read", 1):
-            parts = split_streams(read_mcap(source))
+            parts = split_streams(read_mcap(source, HOLD_STEPS))
         return [(s, None) for s in parts], f"{source} (read)"
     if not source.exists():
         raise InputError("the file does not exist.", "Check the path.", path=source)
@@ -178,7 +179,7 @@ def run_segments(
         at_rest = started_at_rest(res)
         starts.append("alignment" if at_rest else "airborne")
         if not at_rest:
-            warnings.append(airborne_start_warning(profile, float(streams.truth.t[0]), where))
+            warnings.append(airborne_start_warning(profile, streams.truth.span()[0], where))
         results.append(res)
     result = concat_results(results, starts)
     result.properties["warnings"] = warnings
@@ -456,7 +457,7 @@ def segment_rows(parts: list[Streams]) -> list[list[str]]:
     return [
         [
             f"{i + 1} of {len(parts)}",
-            f"{s.truth.t[0]:.0f}-{s.truth.t[-1]:.0f} s",
+            "{:.0f}-{:.0f} s".format(*s.truth.span()),
             f"{s.duration:.0f} s",
             str(len(s.gnss.t)),
             str(s.metadata.get("run", {}).get("seed", "")),

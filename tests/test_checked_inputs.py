@@ -229,7 +229,9 @@ def test_a_stale_entry_is_told_from_its_metadata(own_flight, monkeypatch) -> Non
 
     read_whole = ingest.mcap_read.read_mcap
     calls = []
-    monkeypatch.setattr(ingest.mcap_read, "read_mcap", lambda p: calls.append(p) or read_whole(p))
+    monkeypatch.setattr(
+        ingest.mcap_read, "read_mcap", lambda p, *hold: calls.append(p) or read_whole(p, *hold)
+    )
     assert cache.lookup(mcap, "0" * 64) is None and calls == []
     found = cache.lookup(mcap, key)
     assert calls == [mcap] and (found[0].imu.dvel == parts[0][0].imu.dvel).all()
