@@ -208,9 +208,14 @@ def report(flights: list[dict], commands: dict[str, tuple[float, float]]) -> Non
     )
     row("stage", [f"{f['flight']} ({f['hours']:.2f} h)" for f in flights], "ratio")
     row("imports (start-up)", [f"{f['imports_s']:.2f} s" for f in flights])
-    for name in flights[0]["stages"]:
-        cells = [f["stages"][name] for f in flights]
-        row(name, [f"{s:.2f} s {mb:6.0f} MB" for s, mb in cells], ratio(cells[0][0], cells[-1][0]))
+    # a flight too long to hold has its IMU synthesised into the MCAP as it is written: one
+    # stage where a held flight has two, so each flight shows the stages it had
+    names = list(dict.fromkeys(name for f in flights for name in f["stages"]))
+    for name in names:
+        cells = [f["stages"].get(name) for f in flights]
+        shown = ["-" if c is None else f"{c[0]:.2f} s {c[1]:6.0f} MB" for c in cells]
+        both = cells[0] is not None and cells[-1] is not None
+        row(name, shown, ratio(cells[0][0], cells[-1][0]) if both else "")
     totals = [f["total_s"] for f in flights]
     row("end to end", [f"{t:.2f} s" for t in totals], ratio(totals[0], totals[-1]))
     if flights[0]["runs"] > 1:

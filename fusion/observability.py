@@ -83,6 +83,10 @@ CHUNK_STEPS = 512
 #: windows per stacked SVD: its (windows, 6 * nodes, n) matrices, their U, M^+ and |M^+| are
 #: then ~3 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)
 CHUNK_WINDOWS = 64
+#: lattice nodes :func:`fill` takes at once (each block's windows with the nodes before them
+#: that they reach back to): its (nodes, n, n) transitions are then ~2 MB, where those of the
+#: 4320 nodes of a 24 h flight took 38 MB
+NODE_BLOCK = 256
 
 
 _L = LAYOUT_ALL
@@ -351,7 +355,12 @@ def lattice_nodes(lin: Linearised, ends: NDArray, stride: int) -> tuple[NDArray,
 
 
 def run_nodes(
-    result, profile, lattice: NodeLattice, chunk_steps: int = CHUNK_STEPS
+    result,
+    profile,
+    lattice: NodeLattice,
+    chunk_steps: int = CHUNK_STEPS,
+    nodes: slice = slice(None),
+    points: dict[str, NDArray] | None = None,
 ) -> tuple[NDArray, NDArray]:
     """:func:`lattice_nodes` of a whole run, linearised ``chunk_steps`` steps at a time.
 
@@ -362,7 +371,9 @@ def run_nodes(
     Parameters
     ----------
     result : :class:`fusion.result.RunResult`; profile : the filter's profile;
-    lattice : the run's lattice; chunk_steps : steps per chunk (at least one segment)
+    lattice : the run's lattice; chunk_steps : steps per chunk (at least one segment);
+    nodes : which of the lattice's nodes (the same values as those of all, sliced);
+    points : :func:`_run_points` of ``result`` if computed already
 
     Returns
     -------
@@ -371,9 +382,10 @@ def run_nodes(
     ends, stride = lattice.ends, lattice.stride
     per_chunk = max(chunk_steps // stride, 1)
     parts = []
-    points = _run_points(result, profile)
-    for a in range(0, len(ends), per_chunk):
-        chunk_ends = ends[a : a + per_chunk]
+    points = _run_points(result, profile) if points is None else points
+    first_node, last_node, _ = nodes.indices(len(ends))
+    for a in range(first_node, last_node, per_chunk):
+        chunk_ends = ends[a : min(a + per_chunk, last_node)]
         first = int(ends[a - 1]) + 1 if a else 0  # the first step of node a's segment
         steps = slice(first, int(chunk_ends[-1]) + 1)
         lin = _linearise_points(points, steps, profile, result.filt.layout)
@@ -394,8 +406,10 @@ def window_spectra(
     layout: Layout,
     rtol: float = RANK_RTOL,
     chunk_windows: int = CHUNK_WINDOWS,
+    first: int = 0,
 ) -> dict[str, NDArray]:
-    """The measures of the window of ``n_nodes`` nodes ending at every node, (E, ...).
+    """The measures of the window of ``n_nodes`` nodes ending at every node from ``first`` on,
+    (E - first, ...).
 
     Rows come from the recursion ``R_m[l] = R_{m-1}[l-1] Phi(t_l, t_{l-1})^-1``, so every
     window is built in ``n_nodes - 1`` batched products; the windows go through :func:`spectra`
@@ -405,7 +419,8 @@ def window_spectra(
     Parameters
     ----------
     psi : (E, n, n) and rows : (E, 6, n) of :func:`lattice_nodes`; n_nodes : nodes per window;
-    layout : state layout; rtol : of the rank; chunk_windows : windows per stacked SVD
+    layout : state layout; rtol : of the rank; chunk_windows : windows per stacked SVD;
+    first : the first window (the nodes before it are those its windows reach back to)
 
     Returns
     -------
@@ -414,7 +429,7 @@ def window_spectra(
     """
     n_ends, n_st = len(rows), layout.size
     parts: dict[str, list[NDArray]] = {k: [] for k in _SERIES_MEASURES}
-    for a in range(0, n_ends, chunk_windows):
+    for a in range(first, n_ends, chunk_windows):
         lo, b = max(a - n_nodes + 1, 0), min(a + chunk_windows, n_ends)
         r = rows[lo:b]
         m_all = np.zeros((b - lo, n_nodes, 6, n_st))
@@ -509,6 +524,26 @@ def observability_series(
 # --- per-step measures of a run -------------------------------------------------------------------
 
 
+def _block_spectra(
+    result, profile, lattice: NodeLattice, chunk_steps: int, chunk_windows: int
+) -> dict[str, NDArray]:
+    """:func:`window_spectra` of :func:`run_nodes` of the whole run, :data:`NODE_BLOCK` nodes
+    at a time: each block's nodes with the ``n_nodes - 1`` before them (recomputed: the same
+    values), so its windows are whole; the measures are those of all nodes at once."""
+    points = _run_points(result, profile)
+    n_ends, reach = len(lattice.ends), lattice.n_nodes - 1
+    parts: dict[str, list[NDArray]] = {k: [] for k in _SERIES_MEASURES}
+    for a in range(0, n_ends, NODE_BLOCK):
+        lo, b = max(a - reach, 0), min(a + NODE_BLOCK, n_ends)
+        psi, rows = run_nodes(result, profile, lattice, chunk_steps, slice(lo, b), points)
+        out = window_spectra(
+            psi, rows, lattice.n_nodes, result.filt.layout, RANK_RTOL, chunk_windows, a - lo
+        )
+        for k, v in parts.items():
+            v.append(out[k])
+    return {k: np.concatenate(v) for k, v in parts.items()}
+
+
 def fill(
     result,
     profile,
@@ -545,10 +580,7 @@ def fill(
     with single_threaded_blas():
         t = np.asarray(result.t, dtype=float)
         lattice = NodeLattice.along(t, window_s, node_spacing_s)
-        psi, rows = run_nodes(result, profile, lattice, chunk_steps)
-        measures = window_spectra(
-            psi, rows, lattice.n_nodes, result.filt.layout, RANK_RTOL, chunk_windows
-        )
+        measures = _block_spectra(result, profile, lattice, chunk_steps, chunk_windows)
         series = ObservabilitySeries.of(t, lattice, measures, time.perf_counter() - t0)
     result.filt.mu = series.per_step(series.log10_pdet)
     with np.errstate(divide="ignore"):

@@ -171,11 +171,14 @@ class StoredImu:
 
 @dataclass
 class StoredTruth:
-    """The truth stream of an MCAP, read a block at a time (:class:`fusion.streams.TruthSource`)."""
+    """The truth stream of an MCAP, read a block at a time (:class:`fusion.streams.TruthSource`);
+    ``kept``: (indices, samples) of it known already (the ingest that wrote the file kept the
+    filter's epochs as they passed), served without reading the file."""
 
     chunks: _Chunks
     offset: int
     samples: int
+    kept: tuple[NDArray, TruthStream] | None = None
 
     def __len__(self) -> int:
         return self.samples
@@ -189,6 +192,11 @@ class StoredTruth:
         index = np.asarray(index, dtype=np.int64)
         if index.size and (index[0] < 0 or index[-1] >= self.samples):
             raise IndexError(f"truth sample {index[-1]} of {self.samples}")
+        if self.kept is not None:
+            at, samples = self.kept
+            where = np.clip(np.searchsorted(at, index), 0, max(len(at) - 1, 0))
+            if len(at) and np.array_equal(at[where], index):
+                return samples.rows(where)
         return self._stream(self.chunks.at(self.offset + index))
 
     def _stream(self, r: dict[str, NDArray]) -> TruthStream:

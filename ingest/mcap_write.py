@@ -326,6 +326,20 @@ class BlockFeed:
         self._made = 0  # steps made so far
         self._wanted = {"imu": 0, "truth": 0}  # the first row either topic still needs
         self._lock = threading.Lock()  # the encoding threads read while this one adds
+        self.kept_at = np.zeros(0, dtype=np.int64)  # truth samples kept as they pass (keep())
+        self._kept: list[TruthStream] = []
+
+    def keep(self, index: NDArray) -> None:
+        """Keep the truth's samples at ascending ``index`` as their blocks pass (:meth:`kept`):
+        the filter's epochs, so that it need not read the truth back from the file."""
+        self.kept_at = np.asarray(index, dtype=np.int64)
+
+    def kept(self) -> tuple[NDArray, TruthStream]:
+        """(indices, the truth's samples there), once the whole flight has been made."""
+        parts = self._kept or [TruthStream.empty(0)]
+        return self.kept_at, TruthStream(
+            *(np.concatenate([getattr(p, k) for p in parts]) for k in vars(parts[0]))
+        )
 
     def __len__(self) -> int:
         return self.steps
@@ -357,6 +371,9 @@ class BlockFeed:
         while self._made < self.steps and self._made < stop:
             start, truth, imu = next(self._source)
             self.dt_counts.add(imu.dt)
+            lo, hi = np.searchsorted(self.kept_at, [start, start + len(truth)])
+            if hi > lo:
+                self._kept.append(truth.rows(self.kept_at[lo:hi] - start))
             with self._lock:
                 self._held.append((start, truth, imu))
             self._made = start + len(imu)

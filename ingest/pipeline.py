@@ -316,6 +316,9 @@ def build_streams(
         truth, imu, errors, rng_gnss = synthesise(traj, profile, seed, rate_hz, stages, motion)
     with stages.stage("GNSS synthesis", 1):
         gnss, baro, baro_offset = simulate_gnss(traj, profile, rng_gnss)
+    if stream:  # the truth at the fixes, where the filter's epochs end (fusion.filter.setup)
+        k = np.rint((gnss.t - traj.span[0]) * rate_hz).astype(np.int64)
+        imu.keep(np.unique(k[(k >= 0) & (k <= len(imu))]))
     report.steps = len(imu)
     metadata = {
         "run": {
@@ -522,8 +525,9 @@ def write(out: Path, streams: Streams, telemetry_t: NDArray | None, stages: Stag
         feed.on_block = advance
         write_mcap(out, streams, telemetry_t=telemetry_t)
     stored = read_mcap(out, hold_steps=0)
-    if hasattr(stored.imu, "median"):  # the median the feed saw, so as not to read it again
+    if hasattr(stored.imu, "median"):  # what the feed saw, so as not to read it again
         stored.imu.median = feed.dt_counts.median()
+        stored.truth.kept = feed.kept()
     return dataclasses.replace(streams, imu=stored.imu, truth=stored.truth)
 
 

@@ -140,6 +140,7 @@ class Recorder:
         """Log the posterior covariance ``p`` (C, n, n) of the steps at ``t`` (C,) s."""
         log_covariance(self.rec, t, p, self.layout if self._legend else None)
         self._legend = False
+        self.rec.flush()  # to the file: else the stream buffers what is logged faster
 
     def run(self, run: RunResult) -> None:
         """Log every part of ``run``; its covariance history too, if it holds one, in chunks of
@@ -147,7 +148,6 @@ class Recorder:
         cov = run.filt.covariance
         for a in range(0, len(cov), HISTORY_CHUNK):
             self.covariance(run.t[a : a + HISTORY_CHUNK], cov[a : a + HISTORY_CHUNK])
-            self.rec.flush()  # to the file: else the stream buffers what is logged faster
         log_run(self.rec, run)
 
 
@@ -378,14 +378,18 @@ def log_navigation_errors(rec: rr.RecordingStream, run: RunResult) -> None:
 def display_block(
     values: NDArray, layout: Layout, block: str, metres_per_rad: NDArray | None = None
 ) -> NDArray:
-    """The columns of ``block`` in its display unit.
+    """The columns of ``block`` in its display unit (:func:`displayed`)."""
+    return displayed(values[:, layout.index[block]], block, metres_per_rad)
+
+
+def displayed(values: NDArray, block: str, metres_per_rad: NDArray | None = None) -> NDArray:
+    """A block's columns ``values`` (S, k) in its display unit.
 
     The position block (d lambda, d phi in rad, dh in m) is shown in metres east, north, up:
     ``metres_per_rad`` (S, 2) gives (N+h) cos(phi) and (M+h) at each step.
     """
-    out = values[:, layout.index[block]] * BLOCKS[block].display_scale
+    out = values * BLOCKS[block].display_scale  # a new array: scaled in place below
     if block == "position" and metres_per_rad is not None:
-        out = out.copy()
         out[:, :2] *= metres_per_rad
     return out
 
@@ -393,14 +397,17 @@ def display_block(
 def log_filter_states(rec: rr.RecordingStream, run: RunResult) -> None:
     """Estimate, truth, error and sigma of every state, one entity per block and kind."""
     filt = run.filt
-    series = {"estimate": filt.estimate, "truth": filt.truth, "error": filt.error}
-    series["sigma"] = filt.sigma
     scale = summary.metres_per_radian(run.estimate)
     for block in filt.layout.blocks:
         components = BLOCKS[block].components
+        columns = filt.layout.index[block]
+        estimate, truth = filt.estimate[:, columns], filt.truth[:, columns]
+        # the error a block at a time (filt.error would hold every state's at once)
+        series = {"estimate": estimate, "truth": truth, "error": estimate - truth}
+        series["sigma"] = filt.sigma[:, columns]
         for kind, values in series.items():
             style = bp.component_lines(components, truth=kind == "truth")
-            shown = display_block(values, filt.layout, block, scale)
+            shown = displayed(values, block, scale)
             send_series(rec, filter_path(kind, block), run.t, shown, style)
 
 

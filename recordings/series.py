@@ -21,8 +21,8 @@ from recordings import blueprint as bp
 NANOSECONDS = 1_000_000_000
 
 #: rows per ``send_columns`` call: rerun holds a call's columns, converted, until its file
-#: writer has taken them, so a long flight's series go in parts (a 24 h run's recording peaked
-#: ~100 MB higher with every series sent whole)
+#: writer has taken them, so a long flight's series go in parts, each series flushed (a 24 h
+#: run's recording peaked ~100 MB higher with every series sent whole, ~25 MB unflushed)
 ROWS_PER_SEND = 8192
 
 
@@ -91,6 +91,7 @@ def send_rows(
     for a in range(0, max(len(t), 1), ROWS_PER_SEND):
         rows = slice(a, a + ROWS_PER_SEND)
         rec.send_columns(path, indexes=time_columns(t[rows]), columns=columns(rows))
+    rec.flush()  # to the file: else the stream buffers what is logged faster than written
 
 
 def lines(

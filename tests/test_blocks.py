@@ -76,6 +76,17 @@ def test_blocks_read_back_are_the_held_streams(flights) -> None:
     _same(whole.imu, held.imu, IMU_FIELDS)
 
 
+def test_the_truth_kept_at_the_fixes_is_the_files(flights) -> None:
+    """What the feed kept of the truth as it passed (the filter's epochs) is what the file
+    gives back there; other samples are read from the file."""
+    _, streamed, _, _ = flights
+    at, _ = streamed.truth.kept
+    assert len(at) > 1000  # one per fix
+    unkept = StoredTruth(streamed.truth.chunks, 0, len(streamed.truth))
+    for index in (at, at[5:900:7], np.r_[at[:3], at[3] + 1]):
+        _same(streamed.truth.rows(index), unkept.rows(index), TRUTH_FIELDS)
+
+
 def test_a_stored_stream_finds_its_own_median(flights) -> None:
     _, streamed, _, _ = flights
     fresh = StoredImu(streamed.imu.chunks, 0, len(streamed.imu))  # without the feed's median
