@@ -84,9 +84,9 @@ CHUNK_STEPS = 512
 #: then ~3 MB each for the 31-node window (for all 1980 windows of an 11 h flight, ~0.1 GB each)
 CHUNK_WINDOWS = 64
 #: lattice nodes :func:`fill` takes at once (each block's windows with the nodes before them
-#: that they reach back to): its (nodes, n, n) transitions are then ~2 MB, where those of the
+#: that they reach back to): its (nodes, n, n) transitions are then ~9 MB, where those of the
 #: 4320 nodes of a 24 h flight took 38 MB
-NODE_BLOCK = 256
+NODE_BLOCK = 1024
 
 
 _L = LAYOUT_ALL

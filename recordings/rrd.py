@@ -140,7 +140,6 @@ class Recorder:
         """Log the posterior covariance ``p`` (C, n, n) of the steps at ``t`` (C,) s."""
         log_covariance(self.rec, t, p, self.layout if self._legend else None)
         self._legend = False
-        self.rec.flush()  # to the file: else the stream buffers what is logged faster
 
     def run(self, run: RunResult) -> None:
         """Log every part of ``run``; its covariance history too, if it holds one, in chunks of
@@ -148,6 +147,7 @@ class Recorder:
         cov = run.filt.covariance
         for a in range(0, len(cov), HISTORY_CHUNK):
             self.covariance(run.t[a : a + HISTORY_CHUNK], cov[a : a + HISTORY_CHUNK])
+            self.rec.flush()  # to the file: else the stream buffers what is logged faster
         log_run(self.rec, run)
 
 
@@ -590,7 +590,9 @@ def log_map(rec: rr.RecordingStream, run: RunResult) -> None:
     for name, track, color in (("truth", truth, bp.TRUTH), ("estimate", est, bp.ESTIMATE)):
         path = f"{MAP}/aircraft/{name}"
         rec.log(path, rr.GeoPoints.from_fields(colors=color, radii=bp.AIRCRAFT_RADIUS), static=True)
-        send_rows(rec, path, run.t, lambda rows, tr=track: rr.GeoPoints.columns(positions=tr[rows]))
+        send_rows(
+            rec, path, run.t, lambda rows, tr=track: rr.GeoPoints.columns(positions=tr[rows]), 2
+        )
 
 
 def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
@@ -611,4 +613,5 @@ def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
         ATTITUDE_BODY,
         run.t,
         lambda rows: rr.Transform3D.columns(mat3x3=euler2mat(euler[rows])),
+        9,
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import weakref
 from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
@@ -21,9 +22,16 @@ from recordings import blueprint as bp
 NANOSECONDS = 1_000_000_000
 
 #: rows per ``send_columns`` call: rerun holds a call's columns, converted, until its file
-#: writer has taken them, so a long flight's series go in parts, each series flushed (a 24 h
-#: run's recording peaked ~100 MB higher with every series sent whole, ~25 MB unflushed)
+#: writer has taken them, so a long flight's series go in parts (a 24 h run's recording peaked
+#: ~100 MB higher with every series sent whole)
 ROWS_PER_SEND = 8192
+#: values sent between flushes of the stream to its file: past them, what rerun buffers (the
+#: writer is slower than the sender) is let drain (~25 MB less at the end of a 24 h run;
+#: flushing after every series cost il96's recording 0.25 s)
+VALUES_PER_FLUSH = 1_000_000
+
+#: values sent to each open stream since its last flush
+_unflushed: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 #: UTC of ``flight_time`` 0 (ns since 1970) while a run whose start is known is written
@@ -79,19 +87,32 @@ def send_series(
             return scalars.partition(lengths=np.full(len(part), part.shape[1]))
         return scalars
 
-    send_rows(rec, path, t, columns)
+    send_rows(rec, path, t, columns, values[0].size if len(values) else 1)
 
 
 def send_rows(
-    rec: rr.RecordingStream, path: str, t: NDArray, columns: Callable[[slice], object]
+    rec: rr.RecordingStream,
+    path: str,
+    t: NDArray,
+    columns: Callable[[slice], object],
+    width: int = 1,
 ) -> None:
     """``send_columns`` of the rows at times ``t`` (s), :data:`ROWS_PER_SEND` at a time;
-    ``columns(rows)`` gives the columns of the rows ``rows`` (a slice). No rows: one empty call,
-    as a whole send would make."""
+    ``columns(rows)`` gives the columns of the rows ``rows`` (a slice), ``width`` values a row.
+    No rows: one empty call, as a whole send would make."""
     for a in range(0, max(len(t), 1), ROWS_PER_SEND):
         rows = slice(a, a + ROWS_PER_SEND)
         rec.send_columns(path, indexes=time_columns(t[rows]), columns=columns(rows))
-    rec.flush()  # to the file: else the stream buffers what is logged faster than written
+    flush_now_and_then(rec, len(t) * width)
+
+
+def flush_now_and_then(rec: rr.RecordingStream, values: int) -> None:
+    """Count ``values`` sent to ``rec``; flush it once :data:`VALUES_PER_FLUSH` have gone."""
+    sent = _unflushed.get(rec, 0) + values
+    if sent >= VALUES_PER_FLUSH:
+        rec.flush()
+        sent = 0
+    _unflushed[rec] = sent
 
 
 def lines(

@@ -182,6 +182,24 @@ def test_fill_in_chunks_equals_the_whole_run(window_s: float, spacing_s: float):
     np.testing.assert_allclose(result.filt.mu_i, log_mu_i, rtol=0, atol=1e-9)  # inf where inf
 
 
+@pytest.mark.parametrize("block", [7, 40])
+def test_fill_in_node_blocks_equals_all_nodes_at_once(monkeypatch, block: int):
+    """Blocks of a few lattice nodes, each with the nodes its windows reach back to, give the
+    measures of all nodes at once bit for bit (a 24 h flight has 4320 nodes, taken 1024 at a
+    time): 85 nodes of 7 s, 29 of them before each window's end."""
+    traj = ms.motion_trajectory("psi_rotation", DURATION_S)
+    result, _ = ms.run_motion(ms.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    whole = ob.fill(result, PROFILE, 200.0, 7.0)
+    mu, mu_i = result.filt.mu.copy(), result.filt.mu_i.copy()
+    monkeypatch.setattr(ob, "NODE_BLOCK", block)
+    blocks = ob.fill(result, PROFILE, 200.0, 7.0)
+    assert len(blocks.ends) > 2 * block or block == 40
+    for name in ("rank", "singular", "log10_mu", "log10_pdet", "mu_i", "null_projection"):
+        np.testing.assert_array_equal(getattr(blocks, name), getattr(whole, name), err_msg=name)
+    np.testing.assert_array_equal(result.filt.mu, mu)
+    np.testing.assert_array_equal(result.filt.mu_i, mu_i)
+
+
 # --- the stationary base --------------------------------------------------------------------------
 
 
