@@ -15,6 +15,7 @@ a file that does not is read whole.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -89,8 +90,9 @@ class _Chunks:
     def _decoded(self, i: int) -> NDArray:
         """Chunk ``i``'s records (n, size), checked; the last one decoded is kept (a block's
         end is the next one's start)."""
-        if self._last is not None and self._last[0] == i:
-            return self._last[1]
+        last = self._last  # once: another thread may replace it (StoredImu.dt_median)
+        if last is not None and last[0] == i:
+            return last[1]
         index, row0 = self.indexes[i], int(self.starts[i])
 
         def decode(reader) -> NDArray:
@@ -158,9 +160,12 @@ class StoredImu:
         """``np.median`` of every step, from the counts of its values, block by block: the
         same number without holding them (a synthesised stream has a handful of values)."""
         if self.median is None:
-            counts = DtCounts()
-            for a in range(0, self.steps, HOLD_STEPS // 8):
-                counts.add(self.block(a, a + HOLD_STEPS // 8).dt)
+            counts, step = DtCounts(), HOLD_STEPS // 8
+            # two threads: decompressing and checking the chunks let go of the GIL
+            with ThreadPoolExecutor(max_workers=2) as pool:
+                starts = range(0, self.steps, step)
+                for dt in pool.map(lambda a: self.block(a, a + step).dt, starts):
+                    counts.add(dt)
             self.median = counts.median()
         return self.median
 
