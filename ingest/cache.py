@@ -107,7 +107,9 @@ def cache_path(source: Path, imu: str | Path, seed: int, key: str) -> Path:
 
 def lookup(path: Path, key: str) -> list[Streams] | None:
     """The streams of every segment of the entry at ``path`` if it reads back whole and every
-    segment carries ``key``; else None (to be rebuilt)."""
+    segment carries ``key``; else None (to be rebuilt). A flight longer than
+    :data:`ingest.mcap_blocks.HOLD_STEPS` comes as streams read a block at a time: its index
+    and small topics are checked here, its 100 Hz chunks when the filter reads them."""
     from foundation.errors import InputError
     from ingest.mcap_blocks import HOLD_STEPS
     from ingest.mcap_read import read_mcap, read_metadata

@@ -367,7 +367,8 @@ class BlockFeed:
         return topics
 
     def ready(self, kind: str, stop: int) -> None:
-        """Make blocks until rows ``.. stop - 1`` of ``kind`` are held (this thread only)."""
+        """Make blocks until rows ``.. stop - 1`` of ``kind`` are held (this thread only; a
+        block makes both topics' rows, so ``kind`` only names the asker)."""
         while self._made < self.steps and self._made < stop:
             start, truth, imu = next(self._source)
             self.dt_counts.add(imu.dt)
