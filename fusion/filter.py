@@ -421,7 +421,7 @@ def setup(
 def read_epoch_truth(truth: TruthSource, su: Setup, s0: int, s1: int) -> None:
     """Fill ``su.truth`` and ``su.dt`` for epochs ``s0 .. s1 - 1`` from the stream ``truth``:
     the samples at the epochs' ends (and at the first epoch's start)."""
-    at = np.r_[su.k_start[:1], su.k_end][s0 : s1 + 1]
+    at = np.r_[su.k_start[s0 : s0 + 1], su.k_end[s0:s1]]  # su.truth's samples s0 .. s1
     part = truth.rows(at)
     for name, values in vars(part).items():
         getattr(su.truth, name)[s0 : s1 + 1] = values

@@ -83,9 +83,7 @@ class TruthStream(NavSeries):
     def rows(self, index: NDArray) -> TruthStream:
         """The samples at the (ascending) indices ``index`` (copies)."""
         i = np.asarray(index)
-        return TruthStream(
-            self.t[i], self.lat[i], self.lon[i], self.h[i], self.v_n[i], self.euler[i]
-        )
+        return TruthStream(*(getattr(self, name)[i] for name in _TRUTH_ARRAYS))
 
     def span(self) -> tuple[float, float]:
         """The first and the last time, s."""

@@ -25,7 +25,17 @@ from mcap.summary import Summary
 from numpy.typing import NDArray
 
 from fusion.streams import ImuStream, TruthStream
-from ingest.mcap_read import _LOG_TIME_AT, _OUTPUTS, _SEQUENCE_AT, _field, _messages, _reading
+from ingest.mcap_read import (
+    _LOG_TIME_AT,
+    _OUTPUTS,
+    _SEQUENCE_AT,
+    MAX_CHUNK_BYTES,
+    _field,
+    _messages,
+    _reading,
+    record_problem,
+    truth_stream,
+)
 from ingest.mcap_schema import IMU_DTYPE, NS_PER_S, TOPIC_IMU, TOPIC_TRUTH, TRUTH_DTYPE
 
 #: the most IMU steps a run holds in memory whole (5 h at 100 Hz, ~250 MB of IMU and truth);
@@ -100,8 +110,10 @@ class _Chunks:
             reader.chunk_into(index, buf)
             rows = _messages(buf).get(self.channel_id)
             n = int(self.starts[i + 1]) - row0
-            if rows is None or rows.shape != (n, self.dtype.itemsize):
+            if rows is None or len(rows) != n:
                 raise reader.fail(f"{self.topic}: a chunk does not hold what its index says.")
+            if reason := record_problem(rows, self.dtype):
+                raise reader.fail(f"{self.topic}: {reason}.", where=f"topic {self.topic}")
             if not np.array_equal(_field(rows, _SEQUENCE_AT, "<u4"), np.arange(row0, row0 + n)):
                 raise reader.fail(f"{self.topic}: a chunk's messages are missing or out of order.")
             return rows
@@ -124,7 +136,9 @@ def stored_layout(path: Path, summary: Summary, channels: dict) -> dict[str, _Ch
         mine = [i for i in summary.chunk_indexes if cid in i.message_index_offsets]
         mine.sort(key=lambda i: (i.message_start_time, i.chunk_start_offset))
         if any(
-            set(i.message_index_offsets) != {cid} or i.uncompressed_size % dtype.itemsize
+            set(i.message_index_offsets) != {cid}
+            or i.uncompressed_size % dtype.itemsize
+            or i.uncompressed_size > MAX_CHUNK_BYTES  # a damaged index: the whole read says so
             for i in mine
         ):
             return None
@@ -190,7 +204,8 @@ class StoredTruth:
 
     def block(self, start: int, stop: int) -> TruthStream:
         start, stop, _ = slice(start, stop).indices(self.samples)
-        return self._stream(self.chunks.rows(self.offset + start, self.offset + max(stop, start)))
+        r = self.chunks.rows(self.offset + start, self.offset + max(stop, start))
+        return truth_stream(r["t"], r)
 
     def rows(self, index: NDArray) -> TruthStream:
         """The samples at ascending ``index``."""
@@ -202,17 +217,8 @@ class StoredTruth:
             where = np.clip(np.searchsorted(at, index), 0, max(len(at) - 1, 0))
             if len(at) and np.array_equal(at[where], index):
                 return samples.rows(where)
-        return self._stream(self.chunks.at(self.offset + index))
-
-    def _stream(self, r: dict[str, NDArray]) -> TruthStream:
-        return TruthStream(
-            t=r["t"],
-            lat=np.radians(r["lat_deg"]),
-            lon=np.radians(r["lon_deg"]),
-            h=r["h"],
-            v_n=r["v_n"],
-            euler=r["euler"],
-        )
+        r = self.chunks.at(self.offset + index)
+        return truth_stream(r["t"], r)
 
     def span(self) -> tuple[float, float]:
         first, last = self.block(0, 1), self.block(self.samples - 1, self.samples)

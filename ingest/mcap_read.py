@@ -178,6 +178,27 @@ def _messages(buf: NDArray) -> dict[int, NDArray]:
     return out
 
 
+def record_problem(rows: NDArray, dtype: np.dtype) -> str | None:
+    """Why the Message records ``rows`` (n, size) are not records of ``dtype``, or None."""
+    if rows.shape[1] != dtype.itemsize:
+        return f"its messages have {rows.shape[1]} bytes, not {dtype.itemsize}"
+    if not (rows[:, _ENCAPSULATION] == CDR_LE_ENCAPSULATION).all():
+        return "its messages are not little-endian CDR"
+    return None
+
+
+def truth_stream(t: NDArray, fields: Mapping[str, NDArray]) -> TruthStream:
+    """The truth from its times (s) and the ``/truth`` fields as stored (degrees to radians)."""
+    return TruthStream(
+        t=t,
+        lat=np.radians(fields["lat_deg"]),
+        lon=np.radians(fields["lon_deg"]),
+        h=fields["h"],
+        v_n=fields["v_n"],
+        euler=fields["euler"],
+    )
+
+
 class _Columns:
     """The output arrays of one topic, filled chunk by chunk straight from the records."""
 
@@ -193,12 +214,10 @@ class _Columns:
 
     def fill(self, rows: NDArray) -> str | None:
         """Append the records ``rows``; a reason when they do not fit this topic."""
-        if rows.shape[1] != self.dtype.itemsize:
-            return f"its messages have {rows.shape[1]} bytes, not {self.dtype.itemsize}"
+        if reason := record_problem(rows, self.dtype):
+            return reason
         if self.filled + len(rows) > len(self.t):
             return "it has more messages than the file's statistics count"
-        if not (rows[:, _ENCAPSULATION] == CDR_LE_ENCAPSULATION).all():
-            return "its messages are not little-endian CDR"
         span = slice(self.filled, self.filled + len(rows))
         # uint64 ns to float64 is exact below 2**53 ns (104 days); divided in place below.
         self.t[span] = _field(rows, _LOG_TIME_AT, "<u8")
@@ -511,21 +530,13 @@ def _read(reader: _Reader, hold_steps: int | None = None) -> Streams:
 
     sigma_pos_enu = np.sqrt(fix.arrays["covariance"][:, COVARIANCE_DIAGONAL])
     if stored is not None:
-        imu_stream, truth_stream = stored
+        imu_stream, truths = stored
     else:
         imu, tru = out[TOPIC_IMU], out[TOPIC_TRUTH]
-        imu_stream = ImuStream(t=imu.t, **imu.arrays)
-        truth_stream = TruthStream(
-            t=tru.t,
-            lat=np.radians(tru.arrays["lat_deg"]),
-            lon=np.radians(tru.arrays["lon_deg"]),
-            h=tru.arrays["h"],
-            v_n=tru.arrays["v_n"],
-            euler=tru.arrays["euler"],
-        )
+        imu_stream, truths = ImuStream(t=imu.t, **imu.arrays), truth_stream(tru.t, tru.arrays)
     return Streams(
         imu=imu_stream,
-        truth=truth_stream,
+        truth=truths,
         gnss=GnssStream(
             t=fix.t,
             lat=np.radians(fix.arrays["lat_deg"]),

@@ -243,7 +243,7 @@ def synthesise(
     ``motion``, the truth is its own arrays."""
     stages = stages or Stages(quiet=True)
     steps = _steps(traj, rate_hz)
-    truth = TruthStream.empty(_steps(traj, rate_hz) + 1) if motion is None else motion.truth
+    truth = TruthStream.empty(steps + 1) if motion is None else motion.truth
     dt, dtheta, dvel = np.empty(steps), np.empty((steps, 3)), np.empty((steps, 3))
     with stages.stage("IMU synthesis", len(_blocks(steps))) as advance:
         syn = synthesis(traj, profile, seed, rate_hz, motion, advance)
@@ -514,6 +514,7 @@ def write(out: Path, streams: Streams, telemetry_t: NDArray | None, stages: Stag
     """Write the MCAP of ``streams``; streams whose IMU and truth are made as they are written
     (:func:`build_streams` with ``stream``) come back with them read from the file, a block at
     a time (:mod:`ingest.mcap_blocks`)."""
+    from ingest.mcap_blocks import StoredImu
     from ingest.mcap_read import read_mcap
 
     feed = streams.imu if isinstance(streams.imu, BlockFeed) else None
@@ -525,7 +526,7 @@ def write(out: Path, streams: Streams, telemetry_t: NDArray | None, stages: Stag
         feed.on_block = advance
         write_mcap(out, streams, telemetry_t=telemetry_t)
     stored = read_mcap(out, hold_steps=0)
-    if hasattr(stored.imu, "median"):  # what the feed saw, so as not to read it again
+    if isinstance(stored.imu, StoredImu):  # what the feed saw, so as not to read it again
         stored.imu.median = feed.dt_counts.median()
         stored.truth.kept = feed.kept()
     return dataclasses.replace(streams, imu=stored.imu, truth=stored.truth)

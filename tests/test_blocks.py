@@ -104,6 +104,35 @@ def test_the_filter_on_stored_streams_is_the_filter_on_held_ones(flights) -> Non
     _same(b.truth, a.truth, TRUTH_FIELDS)
 
 
+def test_a_stored_stream_refuses_what_the_whole_read_refuses(flights, tmp_path) -> None:
+    """An IMU chunk of big-endian CDR (its CRC cleared, so that the records are what is read):
+    refused with the same reason, naming the file, whether read whole or a block at a time."""
+    from mcap.reader import make_reader
+
+    from foundation.errors import InputError
+    from ingest.mcap_read import _ENCAPSULATION
+    from ingest.mcap_schema import TOPIC_IMU
+    from ingest.mcap_write import write_mcap
+
+    path = tmp_path / "raw.mcap"
+    write_mcap(path, flights[0], compression="")
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    imu_id = next(c.id for c in summary.channels.values() if c.topic == TOPIC_IMU)
+    chunk = next(i for i in summary.chunk_indexes if imu_id in i.message_index_offsets)
+    data = bytearray(path.read_bytes())
+    head = chunk.chunk_start_offset + 9  # past the opcode and the record's length
+    data[head + 24 : head + 28] = bytes(4)  # after start, end and size: the CRC, 0 = none
+    first = head + 28 + 4 + 8  # past the compression name ("") and the records' length
+    data[first + _ENCAPSULATION.start + 1] ^= 1  # 00 01 00 00 (little-endian) -> 00 00 00 00
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    for read in (lambda: read_mcap(bad), lambda: read_mcap(bad, hold_steps=10).imu.block(0, 10)):
+        with pytest.raises(InputError, match="not little-endian CDR") as info:
+            read()
+        assert str(bad) in str(info.value)
+
+
 def test_segments_cut_a_stored_flight(synthetic_csv, tmp_path) -> None:
     """A record split at a gap into two segments in one file, read a block at a time, cut as
     the held one is."""
