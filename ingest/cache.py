@@ -26,6 +26,9 @@ from ingest.segments import part_metadata, split_streams
 
 #: bytes the user cache folder may hold before its oldest entries go (env REPLAY_CACHE_MAX_GB)
 CACHE_CAP_BYTES = int(float(os.environ.get("REPLAY_CACHE_MAX_GB", "5")) * 1e9)
+#: what a damaged entry's message says (a long flight's chunks are read, and checked, only as
+#: the filter reaches them: past the lookup, which rebuilds an entry it finds damaged)
+REBUILD_FIX = "It is replay's cache entry of the input: run again with --rebuild to write it anew."
 #: the packages whose source decides what ingest writes
 _CODE = ("ingest", "fusion")
 
@@ -123,7 +126,7 @@ def lookup(path: Path, key: str) -> list[Streams] | None:
             for part in part_metadata(read_metadata(path))
         ):
             return None
-        parts = split_streams(read_mcap(path, HOLD_STEPS))
+        parts = split_streams(read_mcap(path, HOLD_STEPS, REBUILD_FIX))
     except InputError:  # truncated, damaged or not ours
         return None
     if any(p.metadata.get("run", {}).get("cache_key") != key for p in parts):

@@ -56,6 +56,7 @@ class _Chunks:
     dtype: np.dtype
     indexes: list[ChunkIndex]
     starts: NDArray
+    fix: str  # what a damaged chunk's message tells the user to do
     _last: tuple[int, NDArray] | None = field(default=None, repr=False)
 
     def rows(self, start: int, stop: int) -> dict[str, NDArray]:
@@ -118,12 +119,14 @@ class _Chunks:
                 raise reader.fail(f"{self.topic}: a chunk's messages are missing or out of order.")
             return rows
 
-        decoded = _reading(self.path, decode)
+        decoded = _reading(self.path, decode, self.fix)
         self._last = (i, decoded)
         return decoded
 
 
-def stored_layout(path: Path, summary: Summary, channels: dict) -> dict[str, _Chunks] | None:
+def stored_layout(
+    path: Path, summary: Summary, channels: dict, fix: str
+) -> dict[str, _Chunks] | None:
     """The chunks of ``/imu`` and ``/truth`` if the file has the writer's layout: every chunk
     one channel's, of whole equal records, in time order, the counts those of the file's
     statistics; else None (read it whole)."""
@@ -148,7 +151,7 @@ def stored_layout(path: Path, summary: Summary, channels: dict) -> dict[str, _Ch
         starts = np.r_[0, np.cumsum([i.uncompressed_size // dtype.itemsize for i in mine])]
         if int(starts[-1]) != counts.get(cid, 0):
             return None
-        out[topic] = _Chunks(path, topic, cid, dtype, mine, starts.astype(np.int64))
+        out[topic] = _Chunks(path, topic, cid, dtype, mine, starts.astype(np.int64), fix)
     return out
 
 

@@ -248,12 +248,13 @@ class _Columns:
 class _Reader:
     """One open file being read: every failure becomes an InputError naming it."""
 
-    def __init__(self, path: Path, f: io.BufferedReader, file_size: int) -> None:
-        self.path, self.f, self.file_size = path, f, file_size
+    def __init__(self, path: Path, f: io.BufferedReader, file_size: int, fix: str = _FIX) -> None:
+        self.path, self.f, self.file_size, self.fix = path, f, file_size, fix
         self.mcap: McapReader | None = None
 
-    def fail(self, what: str, fix: str = _FIX, where: str | None = None) -> InputError:
-        return InputError(what, fix, path=self.path, where=where)
+    def fail(self, what: str, fix: str | None = None, where: str | None = None) -> InputError:
+        """``what`` went wrong; ``fix`` (default: the reading's own) says what to do."""
+        return InputError(what, fix or self.fix, path=self.path, where=where)
 
     def summary(self) -> Summary:
         """The summary section, after checking that the file is whole MCAP."""
@@ -397,7 +398,7 @@ class _Reader:
         return columns
 
 
-def read_mcap(path: str | Path, hold_steps: int | None = None) -> Streams:
+def read_mcap(path: str | Path, hold_steps: int | None = None, fix: str = _FIX) -> Streams:
     """Read the streams back from an MCAP file written by :func:`write_mcap`.
 
     Parameters
@@ -409,6 +410,9 @@ def read_mcap(path: str | Path, hold_steps: int | None = None) -> Streams:
         come as :class:`ingest.mcap_blocks.StoredImu` and ``StoredTruth``, read a block at a
         time when the filter asks (a file without the writer's layout is read whole).
         Default: always whole.
+    fix : str
+        What a damaged file's message tells the user to do (also when a stream read a block at
+        a time finds a chunk damaged later).
 
     Returns
     -------
@@ -421,7 +425,7 @@ def read_mcap(path: str | Path, hold_steps: int | None = None) -> Streams:
         If the file cannot be opened, is not MCAP, is truncated or damaged, or was not
         written by this version of ``replay ingest``.
     """
-    return _reading(Path(path), lambda reader: _read(reader, hold_steps))
+    return _reading(Path(path), lambda reader: _read(reader, hold_steps), fix)
 
 
 def read_metadata(path: str | Path) -> dict[str, dict]:
@@ -436,8 +440,9 @@ def read_metadata(path: str | Path) -> dict[str, dict]:
     return _reading(Path(path), metadata)
 
 
-def _reading(path: Path, read: Callable[[_Reader], _T]) -> _T:
-    """``read`` on the open file, every failure as an InputError naming it."""
+def _reading(path: Path, read: Callable[[_Reader], _T], fix: str = _FIX) -> _T:
+    """``read`` on the open file, every failure as an InputError naming it; ``fix``: what a
+    damaged file's message tells the user to do."""
     try:
         f = open(path, "rb")  # closed by the with below
     except OSError as exc:
@@ -447,7 +452,7 @@ def _reading(path: Path, read: Callable[[_Reader], _T]) -> _T:
             path=path,
         ) from None
     with f:
-        reader = _Reader(path, f, os.fstat(f.fileno()).st_size)
+        reader = _Reader(path, f, os.fstat(f.fileno()).st_size, fix)
         try:
             return read(reader)
         except InputError:
@@ -456,7 +461,7 @@ def _reading(path: Path, read: Callable[[_Reader], _T]) -> _T:
             raise reader.fail(f"the MCAP file is damaged ({type(exc).__name__}: {exc}).") from None
 
 
-def _stored(path: Path, summary: Summary, channels: dict, hold_steps: int | None):
+def _stored(path: Path, summary: Summary, channels: dict, hold_steps: int | None, fix: str):
     """(StoredImu, StoredTruth) of a flight longer than ``hold_steps`` whose file has the
     writer's layout (:mod:`ingest.mcap_blocks`); else None (read whole)."""
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
@@ -465,7 +470,7 @@ def _stored(path: Path, summary: Summary, channels: dict, hold_steps: int | None
         return None
     from ingest.mcap_blocks import StoredImu, StoredTruth, stored_layout
 
-    chunks = stored_layout(path, summary, channels)
+    chunks = stored_layout(path, summary, channels, fix)
     if chunks is None:
         return None
     truth = chunks[TOPIC_TRUTH]
@@ -485,7 +490,7 @@ def _metadata(reader: _Reader) -> dict[str, dict]:
 def _read(reader: _Reader, hold_steps: int | None = None) -> Streams:
     summary = reader.summary()
     channels = reader.channels(summary)
-    stored = _stored(reader.path, summary, channels, hold_steps)
+    stored = _stored(reader.path, summary, channels, hold_steps, reader.fix)
     wanted = {
         TOPIC_IMU: IMU_DTYPE,
         TOPIC_TRUTH: TRUTH_DTYPE,

@@ -17,6 +17,7 @@ from fusion.profile import load_profile
 from fusion.streams import ImuStream, TruthStream
 from fusion.summary import run_figures
 from ingest import pipeline
+from ingest.cache import REBUILD_FIX
 from ingest.mcap_blocks import DtCounts, StoredImu, StoredTruth
 from ingest.mcap_read import read_mcap
 from ingest.mcap_schema import CHUNK_TARGET_BYTES, TRUTH_DTYPE
@@ -131,6 +132,10 @@ def test_a_stored_stream_refuses_what_the_whole_read_refuses(flights, tmp_path) 
         with pytest.raises(InputError, match="not little-endian CDR") as info:
             read()
         assert str(bad) in str(info.value)
+    # a cache entry's stream, found damaged once the lookup is past, says how to rebuild it
+    stored = read_mcap(bad, hold_steps=10, fix=REBUILD_FIX)
+    with pytest.raises(InputError, match="--rebuild"):
+        stored.imu.block(0, 10)
 
 
 def test_segments_cut_a_stored_flight(synthetic_csv, tmp_path) -> None:
