@@ -137,19 +137,25 @@ def start(layout: Layout, sins: Strapdown, p0: NDArray) -> tuple[Nav, FilterStat
 
 
 @compiled
-def _imu_inverse(scale, mis):
-    """``(I + E)^-1`` with E = -diag(scale) + M(misalignment) of the accumulated estimates
-    ``scale`` (3,) and ``mis`` (6,) (slices of the accumulated corrections: arrays, so that
-    both triads share one compiled specialisation)."""
-    a = np.eye(3)
-    a[0, 0] -= scale[0]
-    a[1, 1] -= scale[1]
-    a[2, 2] -= scale[2]
+def _imu_inverse_into(scale, mis, out):
+    """``out`` (3, 3) = ``(I + E)^-1`` with E = -diag(scale) + M(misalignment) of the
+    accumulated estimates ``scale`` (3,) and ``mis`` (6,) (slices of the accumulated
+    corrections: arrays, so that both triads share one compiled specialisation). By cofactors:
+    I + E is within ppm of I, so the determinant is far from 0, and numba compiles no LAPACK
+    call for it (np.linalg.inv cost ~1 s of the first run's compiling)."""
     xy, xz, yx, yz, zx, zy = mis[0], mis[1], mis[2], mis[3], mis[4], mis[5]
-    a[0, 1], a[0, 2] = xz, -xy
-    a[1, 0], a[1, 2] = -yz, yx
-    a[2, 0], a[2, 1] = zy, -zx
-    return np.linalg.inv(a)
+    a00, a01, a02 = 1.0 - scale[0], xz, -xy
+    a10, a11, a12 = -yz, 1.0 - scale[1], yx
+    a20, a21, a22 = zy, -zx, 1.0 - scale[2]
+    c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+    inv_det = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+    out[0, 0], out[1, 0], out[2, 0] = c00 * inv_det, c01 * inv_det, c02 * inv_det
+    out[0, 1] = (a02 * a21 - a01 * a22) * inv_det
+    out[1, 1] = (a00 * a22 - a02 * a20) * inv_det
+    out[2, 1] = (a01 * a20 - a00 * a21) * inv_det
+    out[0, 2] = (a01 * a12 - a02 * a11) * inv_det
+    out[1, 2] = (a02 * a10 - a00 * a12) * inv_det
+    out[2, 2] = (a00 * a11 - a01 * a10) * inv_det
 
 
 @compiled
@@ -226,8 +232,8 @@ def run_epochs(nav, fs, imu, ep, noise, aid, rec, s0, s1, open_loop, cov_base):
         # 1. IMU correction by the accumulated instrument estimates (the inverses made again
         # only when the scale and misalignment estimates changed: never with 15 states)
         if _estimates_changed(acc, made_from):
-            ig[:, :] = _imu_inverse(acc[_GS : _GS + 3], acc[_GM : _GM + 6])
-            ia[:, :] = _imu_inverse(acc[_AS : _AS + 3], acc[_AM : _AM + 6])
+            _imu_inverse_into(acc[_GS : _GS + 3], acc[_GM : _GM + 6], ig)
+            _imu_inverse_into(acc[_AS : _AS + 3], acc[_AM : _AM + 6], ia)
         blk = ep.k_end[s] - ep.k_start[s]
         for b in range(blk):
             kk = ep.k_start[s] + b

@@ -61,15 +61,17 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
 
 
 #: the filter loop's callees and the observability kernels, in two shares (compile s, this
-#: machine, one process, 2026-12-23): the aiding update with its measurement models and the
-#: Joseph update (~10), F (~2.3) and observability's batched H (~0.7, the measurement models
-#: cached by then); the prediction (~2.1), the strapdown (~2.0), the IMU correction and the
-#: copies (~1.3) and observability's batched F and Phi (~0.8, F from the second share's cache
-#: once it is there), compiled by replay run itself after its ingest (~7 s with the ingest's
-#: own kernels). Observability's F and Phi moved to the first share: first run 27.5-29.9 ->
-#: 27.1-28.8 s (3 pairs), the second process having been the one waited for
+#: machine, one process, 2026-12-23): F (~2.3), the aiding update with its measurement models
+#: and the Joseph update (~10) and observability's batched H (~0.7, the measurement models
+#: cached by then); the prediction (~3.3), the strapdown (~2.3), the IMU correction and the
+#: copies (~0.5) and observability's batched F and Phi (~0.8), compiled by replay run itself
+#: after its ingest. F comes first in its share so that the batched F, which calls it, finds it
+#: cached (second: F last, the first share done early after the IMU inverse lost its LAPACK
+#: call, compiled F again: 22.4 -> 24.4 s). Observability's F and Phi moved to the first
+#: share: first run 27.5-29.9 -> 27.1-28.8 s (3 pairs), the second process having been the
+#: one waited for
 SHARES = {
-    "second": ("aid", "system_matrix", "batch"),
+    "second": ("system_matrix", "aid", "batch"),
     "first": ("predict", "integrate", "imu_inverse", "copy", "transitions", "system_matrices"),
 }
 
@@ -119,7 +121,7 @@ def compile_share(share: str) -> None:
                 np.empty((10, 3, 3)),
             ),
         ),
-        "imu_inverse": (fk._imu_inverse, (fs.acc, fs.acc)),
+        "imu_inverse": (fk._imu_inverse_into, (fs.acc, fs.acc, m3)),
         "copy": (fk._copy2, (m3, m3)),
         # observability's, on the linearisation points (views of the run's series: 'A')
         "system_matrices": (

@@ -19,7 +19,7 @@ import pytest
 from fusion import error_model, filter_kernel, kalman, measurements
 from fusion.filter import FilterConfig, run_filter
 from fusion.measurements import point
-from fusion.profile import load_profile
+from fusion.profile import error_matrix, load_profile
 from ingest.pipeline import ingest
 from tests.reference_filter import run_filter_reference
 
@@ -137,3 +137,18 @@ def test_update_lu_solves_as_lapack(m):
         x = b.copy()
         kalman._lu_solve(lu, piv, x)
         np.testing.assert_allclose(x, np.linalg.solve(s, b), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("size", [1e-5, 1e-2, 0.3])
+def test_imu_inverse_by_cofactors_is_lapacks(size):
+    """(I + E)^-1 by cofactors against numpy's inverse of I + E, E from the instrument model
+    (``fusion.profile.error_matrix``, as the oracle builds it): at the ppm of real instruments
+    and far beyond."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        scale, mis = rng.normal(scale=size, size=3), rng.normal(scale=size, size=6)
+        a = np.eye(3) + error_matrix(scale, mis)
+        out = np.empty((3, 3))
+        filter_kernel._imu_inverse_into(scale, mis, out)
+        np.testing.assert_allclose(out, np.linalg.inv(a), rtol=0, atol=1e-15 / (1 - 3 * size))
+        np.testing.assert_allclose(out @ a, np.eye(3), rtol=0, atol=1e-15 / (1 - 3 * size))

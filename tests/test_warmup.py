@@ -66,7 +66,7 @@ SHARED = (
     "fusion.error_model._system_matrix_kernel",
     "fusion.kalman.predict",
     "fusion.strapdown._integrate",
-    "fusion.filter_kernel._imu_inverse",
+    "fusion.filter_kernel._imu_inverse_into",
     "fusion.filter_kernel._copy2",
     "fusion.measurements.stack",
     "fusion.kalman.update",
