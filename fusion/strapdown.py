@@ -76,7 +76,10 @@ def _w_in(lat, h, v, w_ie, w_en):
     return m, n
 
 
-@numba.njit(cache=True)
+# numpy's error model: a division is not checked for a zero divisor at every sample (python's
+# model raises ZeroDivisionError; the divisors here, N + h, M + h, cos(lat) and the rotation
+# angle, are not zero on any flight ingest accepts): 0.233 -> 0.205 s over il96, bit-identical
+@numba.njit(cache=True, error_model="numpy")
 def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
     """Advance the state over all increments; write the state after each step.
 
