@@ -5,19 +5,24 @@ the filter loop takes ~42 s of it in one process, most of it its callees, each c
 cached) on its own. ``replay run`` therefore starts ``python -m fusion.warmup --share second``
 when the loop has no cached code yet: that process compiles one share of the callees
 (:data:`SHARES`) while the first one reads and ingests the flight and then compiles the other
-share (:func:`finish`); the loop itself, compiled next, finds them all in the cache. Each
-callee is compiled for the argument types the loop calls it with, taken from the loop's own
-inputs on a two-minute stationary flight made here (the types do not depend on the flight:
-the setup's arrays and float64 C-contiguous streams). ``tests/test_warmup.py`` checks that a
-run after both shares compiles only the loop and the observability kernels.
+share (:func:`finish`); the loop itself, compiled next, finds them all in the cache. The second
+process says so on its standard output (:data:`READY`) as soon as its share of the loop's
+callees is cached, and then goes on with the kernels only observability needs
+(:data:`AFTERWARDS`) beside the first process's compiling of the loop. Each callee is compiled
+for the argument types the loop calls it with, taken from the loop's own inputs on a
+two-minute stationary flight made here (the types do not depend on the flight: the setup's
+arrays and float64 C-contiguous streams). ``tests/test_warmup.py`` checks that a run after
+both shares compiles only the loop.
 
 Run as ``python -m fusion.warmup --share second`` (or ``first``).
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -60,24 +65,27 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
     return Streams(imu, truth, gnss, baro)
 
 
-#: the filter loop's callees and the observability kernels, in two shares (compile s, this
-#: machine, one process, 2026-12-23): F (~2.3), the aiding update with its measurement models
-#: and the Joseph update (~10) and observability's batched H (~0.7, the measurement models
-#: cached by then); the prediction (~3.3), the strapdown (~2.3), the IMU correction and the
-#: copies (~0.5) and observability's batched F and Phi (~0.8), compiled by replay run itself
-#: after its ingest. F comes first in its share so that the batched F, which calls it, finds it
-#: cached (second: F last, the first share done early after the IMU inverse lost its LAPACK
-#: call, compiled F again: 22.4 -> 24.4 s). Observability's F and Phi moved to the first
-#: share: first run 27.5-29.9 -> 27.1-28.8 s (3 pairs), the second process having been the
-#: one waited for
+#: the filter loop's callees, in two shares (compile s, this machine, one process,
+#: 2026-12-23): F (~2.3) and the aiding update with its measurement models and the Joseph
+#: update (~10), in the second process; the prediction (~3.3), the strapdown (~2.3), the IMU
+#: correction and the copies (~0.5), compiled by replay run itself after its ingest. F comes
+#: first in its share so that observability's batched F, which calls it, finds it cached.
 SHARES = {
-    "second": ("system_matrix", "aid", "batch"),
-    "first": ("predict", "integrate", "imu_inverse", "copy", "transitions", "system_matrices"),
+    "second": ("system_matrix", "aid"),
+    "first": ("predict", "integrate", "imu_inverse", "copy"),
 }
+#: observability's kernels (its batched H, ~0.7 s, the measurement models cached by then; its
+#: batched F and Phi, ~0.9 s), compiled by the second process after :data:`READY`, while the
+#: first compiles the loop: a run needs them only after its filter (before, in the first
+#: process's share and the second's, they were waited for before the loop)
+AFTERWARDS = ("batch", "system_matrices", "transitions")
+#: the line the second process prints once its share of the loop's callees is cached
+READY = "loop callees cached"
 
 
-def compile_share(share: str) -> None:
-    """Compile the callees of ``share`` for the types the loop calls them with."""
+def compile_share(share: str, ready=None) -> None:
+    """Compile the callees of ``share`` for the types the loop calls them with; the second
+    share then calls ``ready()`` (if given) and compiles :data:`AFTERWARDS`."""
     from numba import typeof
 
     from fusion import error_model, kalman, measurements, strapdown
@@ -138,10 +146,18 @@ def compile_share(share: str) -> None:
             + (aid.data[0], v3, m3, fs.col, fs.col, np.empty((2, 6, n))),
         ),
     }
-    with measurements.compiling():
-        for name in SHARES[share]:
+
+    def compile_all(names: tuple[str, ...]) -> None:
+        for name in names:
             kernel, args = calls[name]
             kernel.compile(tuple(typeof(a) for a in args))
+
+    with measurements.compiling():
+        compile_all(SHARES[share])
+        if share == "second":
+            if ready is not None:
+                ready()
+            compile_all(AFTERWARDS)
 
 
 def start() -> subprocess.Popen | None:
@@ -150,16 +166,31 @@ def start() -> subprocess.Popen | None:
         return None
     return subprocess.Popen(
         [sys.executable, "-m", "fusion.warmup", "--share", "second"],
-        stdout=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
+        text=True,
     )
 
 
 def finish(second: subprocess.Popen | None) -> None:
-    """Compile the first share here, then wait for the second process (see :func:`start`)."""
-    if second is not None:
-        compile_share("first")
-        second.wait()
+    """Compile the first share here, then wait until the second process has cached its share
+    of the loop's callees (see :func:`start`); a thread then waits for its end."""
+    if second is None:
+        return
+    compile_share("first")
+    # a line, or nothing if the process ended without it (then the loop compiles what it
+    # lacks itself)
+    second.stdout.readline()
+    threading.Thread(target=second.wait, daemon=True).start()
+
+
+def _say_ready() -> None:
+    """:data:`READY` to the run that started this process; if that run has ended (it failed
+    early), the kernels are compiled all the same, for the next run."""
+    try:
+        print(READY, flush=True)
+    except OSError:
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (the process's own, to its end)
 
 
 def kernels_cached() -> bool:
@@ -183,4 +214,4 @@ def _config():
 if __name__ == "__main__":
     if sys.argv[1:2] != ["--share"] or sys.argv[2:3] not in ([k] for k in SHARES):
         sys.exit(f"usage: python -m fusion.warmup --share {{{','.join(SHARES)}}}")
-    compile_share(sys.argv[2])
+    compile_share(sys.argv[2], ready=_say_ready)
