@@ -68,24 +68,23 @@ def stationary_streams(duration_s: float = DURATION_S, rate_hz: float = RATE_HZ)
 #: the filter loop's callees, in two shares (compile s, this machine, one process,
 #: 2026-12-23): F (~2.3) and the aiding update with its measurement models and the Joseph
 #: update (~10), in the second process; the prediction (~3.3), the strapdown (~2.3), the IMU
-#: correction and the copies (~0.5), compiled by replay run itself after its ingest. F comes
-#: first in its share so that observability's batched F, which calls it, finds it cached.
+#: correction and the copies (~0.5), compiled by replay run itself after its ingest
 SHARES = {
     "second": ("system_matrix", "aid"),
     "first": ("predict", "integrate", "imu_inverse", "copy"),
 }
 #: observability's kernels (its batched H, ~0.7 s, the measurement models cached by then; its
-#: batched F and Phi, ~0.9 s), compiled by the second process after :data:`READY`, while the
-#: first compiles the loop: a run needs them only after its filter (before, in the first
-#: process's share and the second's, they were waited for before the loop)
+#: batched F and Phi, ~0.9 s, F cached by then), compiled by the second process after
+#: :data:`READY`, while the first compiles the loop: a run needs them only after its filter
+#: (before, in the first process's share and the second's, they were waited for before the loop)
 AFTERWARDS = ("batch", "system_matrices", "transitions")
 #: the line the second process prints once its share of the loop's callees is cached
 READY = "loop callees cached"
 
 
 def compile_share(share: str, ready=None) -> None:
-    """Compile the callees of ``share`` for the types the loop calls them with; the second
-    share then calls ``ready()`` (if given) and compiles :data:`AFTERWARDS`."""
+    """Compile the callees of ``share`` for the types the loop calls them with, then call
+    ``ready()`` (if given); the second share then compiles :data:`AFTERWARDS` too."""
     from numba import typeof
 
     from fusion import error_model, kalman, measurements, strapdown
@@ -154,9 +153,9 @@ def compile_share(share: str, ready=None) -> None:
 
     with measurements.compiling():
         compile_all(SHARES[share])
+        if ready is not None:
+            ready()
         if share == "second":
-            if ready is not None:
-                ready()
             compile_all(AFTERWARDS)
 
 

@@ -60,7 +60,7 @@ def test_the_stationary_flight_is_at_rest() -> None:
     np.testing.assert_allclose(w, 7.292115e-5, rtol=1e-6)  # the Earth's rate
 
 
-#: the kernels of both shares (and the measurement stack the update compiles)
+#: the kernels of both shares and of AFTERWARDS (and the measurement stack the update compiles)
 SHARED = (
     "fusion.filter_kernel._aid",
     "fusion.error_model._system_matrix_kernel",
