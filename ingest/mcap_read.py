@@ -19,7 +19,10 @@ import os
 import re
 import struct
 import zlib
+from collections import deque
 from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from itertools import islice
 from pathlib import Path
 from typing import TypeVar
 
@@ -121,6 +124,9 @@ _LOG_TIME_AT = _SEQUENCE_AT + _U32.size
 _ENCAPSULATION = slice(_PAYLOAD_START - CDR_LE_ENCAPSULATION.size, _PAYLOAD_START)
 #: A chunk this large is a damaged index, not data (the mcap reader's own limit is 4 GiB).
 MAX_CHUNK_BYTES = 1 << 30
+#: threads decompressing chunks for :meth:`_Reader.read_channels`, and how many chunks they run
+#: ahead of the copying (about a megabyte each as ``replay ingest`` writes them)
+READ_THREADS, READ_AHEAD = 2, 6
 _FIX = "Write it again with `replay ingest`."
 #: What the mcap library, the decompressors, struct and json raise on a damaged file.
 _DAMAGE = (McapError, struct.error, zstandard.ZstdError, RuntimeError, ValueError, KeyError,
@@ -328,8 +334,8 @@ class _Reader:
         where = f"chunk at byte {index.chunk_start_offset}"
         if index.chunk_start_offset + index.chunk_length > self.file_size:
             raise self.fail("a chunk lies beyond the end of the file.", where=where)
-        self.f.seek(index.chunk_start_offset)
-        rec = self.f.read(index.chunk_length)
+        # a positioned read: threads decode chunks of one open file at once (read_channels)
+        rec = os.pread(self.f.fileno(), index.chunk_length, index.chunk_start_offset)
         if len(rec) != index.chunk_length or rec[0] != Opcode.CHUNK:
             raise self.fail("the chunk index points at no chunk.", where=where)
         _, _, size, crc = _CHUNK_HEAD.unpack_from(rec, RECORD_PREFIX_BYTES)
@@ -360,9 +366,10 @@ class _Reader:
     def read_channels(self, summary: Summary, dtypes: Mapping[int, tuple]) -> dict[int, _Columns]:
         """Fill the columns of the wanted channels (id -> (topic, dtype, outputs)), chunk by chunk.
 
-        Every chunk is decompressed into one reused buffer that stays in cache, and its
-        fields are copied straight into the final arrays, so the only large allocations are
-        the arrays returned.
+        Threads decompress, check and split the next chunks (:data:`READ_THREADS`, at most
+        :data:`READ_AHEAD` chunks ahead: zstd and the CRC release the GIL) while this one copies
+        each chunk's fields, in file order, straight into the final arrays: the chunks come out
+        in the order they were read one at a time, so a damaged file fails at the same chunk.
         """
         indexes = sorted(summary.chunk_indexes, key=lambda i: i.chunk_start_offset)
         for index in indexes:
@@ -380,17 +387,35 @@ class _Reader:
                 holding = (i for i in indexes if channel_id in i.message_index_offsets)
                 capacity = sum(i.uncompressed_size for i in holding) // dtype.itemsize
             columns[channel_id] = _Columns(topic, dtype, outputs, capacity)
-        scratch = np.empty(max((i.uncompressed_size for i in indexes), default=0), np.uint8)
-        for index in indexes:
-            ids = set(index.message_index_offsets)
-            if ids and not ids & set(columns):
-                continue
-            buf = scratch[: index.uncompressed_size]
+        todo = iter(
+            [
+                i
+                for i in indexes
+                if not i.message_index_offsets or set(i.message_index_offsets) & set(columns)
+            ]
+        )
+
+        def decoded(index: ChunkIndex) -> dict[int, NDArray]:
+            buf = np.empty(index.uncompressed_size, np.uint8)
             self.chunk_into(index, buf)
-            for channel_id, rows in _messages(buf).items():
-                target = columns.get(channel_id)
-                if target is not None and (reason := target.fill(rows)):
-                    raise self.fail(f"{target.topic}: {reason}.", where=f"topic {target.topic}")
+            return _messages(buf)
+
+        with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="mcap-read") as pool:
+            ahead = deque(pool.submit(decoded, i) for i in islice(todo, READ_AHEAD))
+            try:
+                while ahead:
+                    messages = ahead.popleft().result()
+                    if (index := next(todo, None)) is not None:
+                        ahead.append(pool.submit(decoded, index))
+                    for channel_id, rows in messages.items():
+                        target = columns.get(channel_id)
+                        if target is not None and (reason := target.fill(rows)):
+                            raise self.fail(
+                                f"{target.topic}: {reason}.", where=f"topic {target.topic}"
+                            )
+            finally:
+                for future in ahead:  # a failure: the chunks still waiting are not wanted
+                    future.cancel()
         for channel_id, target in columns.items():
             expected = None if counts is None else counts.get(channel_id, 0)
             if reason := target.finish(expected):

@@ -12,15 +12,19 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from foundation.errors import InputError
 from fusion.summary import CONFIDENCE, Figures, InstrumentFinal, SummaryInputs, figures
 from recordings import APPLICATION_ID, ERROR, FILTER, METADATA, RADIAL, filter_path, nav_error_path
-from recordings.reader import Recording
 from recordings.rrd import NEES
+
+if TYPE_CHECKING:  # the reader brings pandas (0.3 s): `replay run` prints its tables without it
+    import pandas as pd
+
+    from recordings.reader import Recording
 
 #: the nav_error entities of the N, H, E position errors, and of velocity and attitude
 POSITION_NHE = ("latitude", "height", "longitude")
@@ -45,6 +49,8 @@ PROVENANCE_TITLE = "recording"
 def open_run(path: str | Path) -> tuple[Recording, dict]:
     """The recording at ``path`` and its metadata, or an :class:`InputError` saying why it is
     not the recording of a ``replay run``."""
+    from recordings.reader import Recording
+
     rec = Recording(path)
     apps = sorted({s.application_id for s in rec.stores})
     fix = "Give the .rrd that `replay run` wrote (`replay run INPUT -o RUN.rrd` makes one)."

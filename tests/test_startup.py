@@ -73,3 +73,16 @@ def test_a_thread_setting_of_the_user_is_kept() -> None:
     user = {"OMP_WAIT_POLICY": "ACTIVE", "OPENBLAS_NUM_THREADS": "2"}
     out = _run(_threads_probe("run missing.csv"), **user)
     assert out == ["ACTIVE", "2"]
+
+
+def test_the_run_tables_are_printed_without_pandas() -> None:
+    # `replay run` reusing its MCAP needs no pandas; the summary's tables once imported it
+    # (with the recording reader) at the very end of the run: 0.3 s
+    probe = (
+        "import sys, replay.commands, recordings.report\n"
+        "from replay.commands import print_figures\n"
+        "print('pandas' in sys.modules)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["False"]
