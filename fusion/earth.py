@@ -32,7 +32,13 @@ def principal_radii(lat: ArrayLike) -> tuple[NDArray, NDArray]:
     -------
     M, N : ndarray, m, shape of ``lat``
     """
-    s2 = np.sin(lat) ** 2
+    return principal_radii_of_sin(np.sin(lat))
+
+
+def principal_radii_of_sin(sin_lat: ArrayLike) -> tuple[NDArray, NDArray]:
+    """:func:`principal_radii` from the sine of the latitude, for code that carries the sine
+    along (the strapdown); numba-compilable."""
+    s2 = sin_lat**2
     w = 1.0 - E2 * s2
     n = A / np.sqrt(w)
     return n * (1.0 - E2) / w, n
@@ -57,7 +63,12 @@ def normal_gravity(lat: ArrayLike, h: ArrayLike) -> NDArray:
     lat : array_like, rad
     h : array_like, m above the ellipsoid
     """
-    s2 = np.sin(lat) ** 2
+    return normal_gravity_of_sin(np.sin(lat), h)
+
+
+def normal_gravity_of_sin(sin_lat: ArrayLike, h: ArrayLike) -> NDArray:
+    """:func:`normal_gravity` from the sine of the latitude (m/s^2; ``h`` m), numba-compilable."""
+    s2 = sin_lat**2
     g0 = GAMMA_E * (1.0 + K_SOMIGLIANA * s2) / np.sqrt(1.0 - E2 * s2)
     return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * s2) * h + 3.0 / A**2 * (h * h))
 

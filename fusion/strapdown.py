@@ -26,11 +26,20 @@ from numpy.typing import NDArray
 from fusion import earth
 from fusion.rotation import euler2mat, mat2euler, mat3_mul_into
 
-# inlined, so that the compiler computes sin(lat) once for the radii, the rates and gravity
-# of a point: the strapdown 0.30-0.36 -> 0.28 s over il96 (best of 3, 4 pairs), bit-identical
-_radii = numba.njit(cache=True, inline="always")(earth.principal_radii)
-_gravity = numba.njit(cache=True, inline="always")(earth.normal_gravity)
+# of the sine of the latitude, which the kernel carries along (inlined)
+_radii_of_sin = numba.njit(cache=True, inline="always")(earth.principal_radii_of_sin)
+_gravity_of_sin = numba.njit(cache=True, inline="always")(earth.normal_gravity_of_sin)
 _RATE = earth.RATE
+#: rad: an angle this close to one whose sine and cosine are known takes its own from them
+#: (:func:`_sin_cos_near`); a rotation shorter than SERIES_ANGLE_RAD its Rodrigues coefficients
+#: from their series (:func:`_rotvec2mat`)
+NEAR_RAD = 1e-3
+SERIES_ANGLE_RAD = 1e-2
+# the series' coefficients and the sculling and coning terms' 1/12 as constants to multiply by:
+# without fast-math the compiler keeps a division by a constant a division (~15 cycles each)
+_SIN_A = (-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0)  # sin(a) / a = 1 + a^2 (c0 + a^2 (c1 + ...))
+_ONE_MINUS_COS_A2 = (0.5, -1.0 / 24.0, 1.0 / 720.0, -1.0 / 40320.0)  # (1 - cos a) / a^2
+_TWELFTH = 1.0 / 12.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -41,12 +50,30 @@ def _cross(a, b, out):
 
 
 @numba.njit(cache=True, inline="always")
+def _sin_cos_near(s0, c0, a0, a):
+    """sin a and cos a from ``s0`` = sin a0 and ``c0`` = cos a0: by the angle sum with the
+    series of sin d and cos d of d = a - a0 to the fifth and fourth power when |d| < NEAR_RAD
+    (what they leave out is below d^6 / 720 < 2e-21), else directly."""
+    d = a - a0
+    if abs(d) >= NEAR_RAD:
+        return np.sin(a), np.cos(a)
+    d2 = d * d
+    sd = d * (1.0 + d2 * (_SIN_A[0] + d2 * _SIN_A[1]))
+    cd = 1.0 - d2 * (_ONE_MINUS_COS_A2[0] + d2 * _ONE_MINUS_COS_A2[1])
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+
+@numba.njit(cache=True, inline="always")
 def _rotvec2mat(v, out):
-    """Rodrigues' formula into ``out`` (3, 3)."""
+    """Rodrigues' formula into ``out`` (3, 3). Below SERIES_ANGLE_RAD its coefficients
+    sin(a)/a and (1 - cos a)/a^2 come from their series to a^6 (left out: below a^8 / 362880,
+    3e-22): cheaper than the sine and cosine, and more accurate than 1 - cos a, which loses
+    the digits of cos a that cancel (relative error ~1e-16 / a^2)."""
     a2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
-    if a2 < 1e-12:
-        s1 = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
-        s2 = 0.5 - a2 / 24.0 + a2 * a2 / 720.0
+    if a2 < SERIES_ANGLE_RAD * SERIES_ANGLE_RAD:
+        c, k = _SIN_A, _ONE_MINUS_COS_A2
+        s1 = 1.0 + a2 * (c[0] + a2 * (c[1] + a2 * c[2]))
+        s2 = k[0] + a2 * (k[1] + a2 * (k[2] + a2 * k[3]))
     else:
         a = np.sqrt(a2)
         s1 = np.sin(a) / a
@@ -64,21 +91,25 @@ def _rotvec2mat(v, out):
 
 
 @numba.njit(cache=True, inline="always")
-def _w_in(lat, h, v, w_ie, w_en):
-    """Earth rate and transport rate on (N, H, E), rad/s, into ``w_ie`` and ``w_en``; returns
-    the radii of curvature (M, N) at ``lat`` it used."""
-    m, n = _radii(lat)
-    cl, sl = np.cos(lat), np.sin(lat)
+def _w_in(sl, cl, h, v, w_ie, w_en):
+    """Earth rate and transport rate on (N, H, E), rad/s, into ``w_ie`` and ``w_en`` at the
+    latitude of sine ``sl`` and cosine ``cl`` and height ``h``; returns 1 / (M + h) and
+    1 / (N + h), from the radii of curvature M and N there (multiplied by, not divided by)."""
+    m, n = _radii_of_sin(sl)
+    inv_mh, inv_nh = 1.0 / (m + h), 1.0 / (n + h)
     w_ie[0], w_ie[1], w_ie[2] = _RATE * cl, _RATE * sl, 0.0
-    w_en[0] = v[2] / (n + h)
-    w_en[1] = v[2] * sl / cl / (n + h)
-    w_en[2] = -v[0] / (m + h)
-    return m, n
+    w_en[0] = v[2] * inv_nh
+    w_en[1] = w_en[0] * sl / cl
+    w_en[2] = -v[0] * inv_mh
+    return inv_mh, inv_nh
 
 
 # numpy's error model: a division is not checked for a zero divisor at every sample (python's
 # model raises ZeroDivisionError; the divisors here, N + h, M + h, cos(lat) and the rotation
-# angle, are not zero on any flight ingest accepts): 0.233 -> 0.205 s over il96, bit-identical
+# angle, are not zero on any flight ingest accepts): 0.233 -> 0.205 s over il96, bit-identical.
+# Of the latitude's sines and cosines, only those at the end of a step are computed: those at
+# its midpoint and its mean latitude come from them (_sin_cos_near), as the Rodrigues
+# coefficients of small rotations come from their series (two of seven sines and cosines left)
 @numba.njit(cache=True, error_model="numpy")
 def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
     """Advance the state over all increments; write the state after each step.
@@ -96,7 +127,8 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
     w_ie1, w_en1 = scratch[12], scratch[13]
     mats = np.empty((3, 3, 3))
     r_b, r_n, m1 = mats[0], mats[1], mats[2]
-    _w_in(pos[0], pos[2], vel, w_ie0, w_en0)
+    sl0, cl0 = np.sin(pos[0]), np.cos(pos[0])  # at the start of each step
+    _w_in(sl0, cl0, pos[2], vel, w_ie0, w_en0)
     for k in range(dtheta.shape[0]):
         th = dtheta[k]
         dv = dvel[k]
@@ -106,21 +138,22 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
             v_mid[i] = 1.5 * vel[i] - 0.5 * prev[2, i]
         lat_mid = 1.5 * pos[0] - 0.5 * prev[3, 0]
         h_mid = 1.5 * pos[2] - 0.5 * prev[3, 2]
-        m, n = _w_in(lat_mid, h_mid, v_mid, w_ie, w_en)
+        sl_mid, cl_mid = _sin_cos_near(sl0, cl0, pos[0], lat_mid)
+        inv_mh, inv_nh = _w_in(sl_mid, cl_mid, h_mid, v_mid, w_ie, w_en)
         # sculling-corrected velocity increment, rotated to the midpoint frame
         _cross(th, dv, tmp)
         _cross(prev[0], dv, tmp2)
         for i in range(3):
-            sc[i] = dv[i] + 0.5 * tmp[i] + tmp2[i] / 12.0
+            sc[i] = dv[i] + 0.5 * tmp[i] + tmp2[i] * _TWELFTH
         _cross(prev[1], th, tmp)
         for i in range(3):
-            sc[i] += tmp[i] / 12.0
+            sc[i] += tmp[i] * _TWELFTH
         for i in range(3):
             dv_n[i] = c_nb[i, 0] * sc[0] + c_nb[i, 1] * sc[1] + c_nb[i, 2] * sc[2]
         for i in range(3):
             zeta[i] = (w_ie[i] + w_en[i]) * h_dt
         _cross(zeta, dv_n, tmp)
-        g = _gravity(lat_mid, h_mid)
+        g = _gravity_of_sin(sl_mid, h_mid)
         for i in range(3):
             tmp2[i] = 2.0 * w_ie[i] + w_en[i]
         _cross(tmp2, v_mid, zeta)  # zeta reused: Coriolis term
@@ -129,17 +162,16 @@ def _integrate(pos, vel, c_nb, prev, dtheta, dvel, dt, out_pos, out_vel, out_c):
         v_new[1] -= g * h_dt
         # position: trapezoid in velocity, radii of curvature at the midpoint
         h_new = pos[2] + 0.5 * (vel[1] + v_new[1]) * h_dt
-        lat_new = pos[0] + 0.5 * (vel[0] + v_new[0]) / (m + h_mid) * h_dt
-        lon_new = (
-            pos[1]
-            + 0.5 * (vel[2] + v_new[2]) / ((n + h_mid) * np.cos(0.5 * (pos[0] + lat_new))) * h_dt
-        )
+        lat_new = pos[0] + 0.5 * (vel[0] + v_new[0]) * inv_mh * h_dt
+        _, cl_mean = _sin_cos_near(sl0, cl0, pos[0], 0.5 * (pos[0] + lat_new))
+        lon_new = pos[1] + 0.5 * (vel[2] + v_new[2]) * inv_nh / cl_mean * h_dt
         # attitude: body rotation with coning, frame rotation trapezoidal over the step
         _cross(prev[0], th, tmp)
         for i in range(3):
-            phi[i] = th[i] + tmp[i] / 12.0
+            phi[i] = th[i] + tmp[i] * _TWELFTH
         tmp2[0], tmp2[1], tmp2[2] = lat_new, lon_new, h_new
-        _w_in(lat_new, h_new, v_new, w_ie1, w_en1)
+        sl0, cl0 = np.sin(lat_new), np.cos(lat_new)
+        _w_in(sl0, cl0, h_new, v_new, w_ie1, w_en1)
         for i in range(3):
             zeta[i] = -0.5 * (w_ie0[i] + w_en0[i] + w_ie1[i] + w_en1[i]) * h_dt
             w_ie0[i], w_en0[i] = w_ie1[i], w_en1[i]

@@ -258,9 +258,9 @@ class PiecewisePolynomial:
 
 
 _CHANNELS = ("lat", "lon", "h", "heading", "pitch", "roll")
-_radii = numba.njit(cache=True)(earth.principal_radii)
+_radii_of_sin = numba.njit(cache=True)(earth.principal_radii_of_sin)
 _radii_derivative = numba.njit(cache=True)(earth.principal_radii_derivative)
-_gravity = numba.njit(cache=True)(earth.normal_gravity)
+_gravity_of_sin = numba.njit(cache=True)(earth.normal_gravity_of_sin)
 _RATE = earth.RATE
 
 
@@ -294,7 +294,7 @@ def _navigation_kernel(coef, x0, step, t, out):
         for k in range(c * SENSED_CHUNK, min((c + 1) * SENSED_CHUNK, t.shape[0])):
             _horner(coef, x0, step, t[k], val)
             lat, lon, h = val[0, 0], val[1, 0], val[2, 0]
-            m, n = _radii(lat)
+            m, n = _radii_of_sin(np.sin(lat))
             out[k, 0] = lat
             out[k, 1] = wrap_pi_one(lon)
             out[k, 2] = h
@@ -365,7 +365,7 @@ def _sensed_one(coef, x0, step, t, val, c, f, w):
     lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
     dlon, ddlon = val[1, 1], val[1, 2]
     h, dh, ddh = val[2, 0], val[2, 1], val[2, 2]
-    m, n = _radii(lat)
+    m, n = _radii_of_sin(np.sin(lat))
     dm, dn = _radii_derivative(lat)
     cl, sl = np.cos(lat), np.sin(lat)
     vn, vh, ve = (m + h) * dlat, dh, (n + h) * cl * dlon
@@ -376,7 +376,7 @@ def _sensed_one(coef, x0, step, t, val, c, f, w):
     # f_n = dv/dt + (2 W_ie + w_en) x v - g_n
     a0, a1, a2 = 2.0 * wie_n + wen_n, 2.0 * wie_h + wen_h, wen_e
     fn = an + a1 * ve - a2 * vh
-    fh = ddh + a2 * vn - a0 * ve + _gravity(lat, h)
+    fh = ddh + a2 * vn - a0 * ve + _gravity_of_sin(np.sin(lat), h)
     fe = ae + a0 * vh - a1 * vn
     psi, th, ga = val[3, 0], val[4, 0], val[5, 0]
     dpsi, dth, dga = val[3, 1], val[4, 1], val[5, 1]

@@ -8,7 +8,15 @@ import pytest
 from fusion import earth
 from fusion.profile import load_profile
 from fusion.rotation import euler2mat
-from fusion.strapdown import NavState, Strapdown, _integrate
+from fusion.strapdown import (
+    NEAR_RAD,
+    SERIES_ANGLE_RAD,
+    NavState,
+    Strapdown,
+    _integrate,
+    _rotvec2mat,
+    _sin_cos_near,
+)
 from ingest.pipeline import build_streams
 from ingest.telemetry import read_telemetry
 from tests.conftest import synthetic_flight
@@ -116,3 +124,28 @@ def test_correction_replaces_state_and_shifts_history(synthetic_csv) -> None:
     assert b.state.lat == pytest.approx(a.state.lat - 1e-7, abs=1e-15)
     assert b.state.h == pytest.approx(a.state.h - 2.0, abs=1e-9)
     np.testing.assert_allclose(b.state.v_n, a.state.v_n - [0.1, 0.0, -0.1], atol=1e-12)
+
+
+@pytest.mark.parametrize("d", [0.0, 1e-9, -2e-7, 3e-5, -0.9 * NEAR_RAD, 2 * NEAR_RAD, -0.5])
+def test_sin_cos_near_a_known_angle_are_libms(d) -> None:
+    # the strapdown's sines and cosines of the midpoint and mean latitudes come from those at
+    # the step's start: within 2 ulp of libm's, near and far (directly) alike
+    for a0 in np.linspace(-np.pi / 2, np.pi / 2, 181):
+        s, c = _sin_cos_near(np.sin(a0), np.cos(a0), a0, a0 + d)
+        assert abs(s - np.sin(a0 + d)) <= 2 * np.spacing(1.0)
+        assert abs(c - np.cos(a0 + d)) <= 2 * np.spacing(1.0)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-6, 1e-4, 0.999 * SERIES_ANGLE_RAD, 0.05, 2.0])
+def test_rodrigues_against_scipy(angle) -> None:
+    # series below SERIES_ANGLE_RAD, sine and cosine above: both the rotation scipy makes
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        v = angle * axis / np.linalg.norm(axis)
+        out = np.empty((3, 3))
+        _rotvec2mat(v, out)
+        np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=4e-16)
+        np.testing.assert_allclose(out @ out.T, np.eye(3), rtol=0, atol=4e-16)

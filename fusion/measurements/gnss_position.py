@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from fusion.error_model import compiled
 from fusion.measurements.point import ATT, LAT, LON, H, Point, attitude_derivatives, has_lever
 from fusion.rotation import wrap_pi_one
-from fusion.strapdown import _radii
+from fusion.strapdown import _radii_of_sin
 
 #: updated together with the other sources of the GNSS fix (one Joseph update per fix)
 GROUP = 0
@@ -32,7 +32,7 @@ BLOCKS = ("position", "attitude")
 @compiled
 def metres(pt: Point) -> tuple[float, float]:
     """Metres per radian of latitude (M + h) and of longitude ((N + h) cos phi) at ``pt``."""
-    m_r, n_r = _radii(pt.pos[0])
+    m_r, n_r = _radii_of_sin(np.sin(pt.pos[0]))
     return m_r + pt.pos[2], (n_r + pt.pos[2]) * np.cos(pt.pos[0])
 
 

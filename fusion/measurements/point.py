@@ -90,7 +90,7 @@ def arm_rate(pt: Point) -> NDArray:
     """``w_nb x lever``, m/s on body axes: the antenna's velocity relative to the IMU, with
     ``w_nb = w_ib - C_nb^T (W_ie + w_en)`` the body rate relative to the geographic frame."""
     w_ie, w_en = np.empty(3), np.empty(3)
-    _w_in(pt.pos[0], pt.pos[2], pt.vel, w_ie, w_en)
+    _w_in(np.sin(pt.pos[0]), np.cos(pt.pos[0]), pt.pos[2], pt.vel, w_ie, w_en)
     w_nb = np.empty(3)
     for i in range(3):
         w_nb[i] = pt.w_ib[i]
