@@ -39,7 +39,9 @@ term to Q only for the bias instability of the profile *it* is given).
 
 from __future__ import annotations
 
+import importlib
 import itertools
+import threading
 import time
 from dataclasses import fields, replace
 from pathlib import Path
@@ -253,16 +255,25 @@ def cmd_compare(args) -> int:
         backend.close(wait=False)  # the error now, not after the workers' start-up
         raise
     t0 = time.perf_counter()
+    # this process waits while the workers run: it imports the recording's rerun meanwhile
+    # (0.4 s), and writes the outputs while they exit (their teardown, 0.3 s)
+    importing = threading.Thread(target=importlib.import_module, args=("recordings.compare",))
+    importing.start()
     try:
         rows = run_compare(p, backend, quiet=args.quiet)
-    finally:
+    except BaseException:
         backend.close()
+        raise
+    closing = threading.Thread(target=backend.close)
+    closing.start()
     wall = time.perf_counter() - t0
     from foundation.progress import console
     from recordings.compare import write_compare_recording
 
+    importing.join()
     write_csv(csv_out, rows)
     write_compare_recording(rrd_out, rows, p.labels, markdown_table(rows, p.labels))
+    closing.join()
     mismatch = f", data from {data_imu}" if data_imu != args.imu else ""
     title = (
         f"{args.runs} runs (seeds {args.seed}..{args.seed + args.runs - 1}), outage "
