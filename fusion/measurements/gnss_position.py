@@ -29,7 +29,7 @@ NAMES = ("position/north", "position/up", "position/east")
 BLOCKS = ("position", "attitude")
 
 
-@compiled
+@compiled(inline="always")
 def metres(pt: Point) -> tuple[float, float]:
     """Metres per radian of latitude (M + h) and of longitude ((N + h) cos phi) at ``pt``."""
     m_r, n_r = _radii_of_sin(np.sin(pt.pos[0]))

@@ -79,7 +79,9 @@ def point(
     )
 
 
-@compiled
+# inlined, as gnss_position.metres: a call passes the point's eight arrays, each reference
+# counted on the way in and out (atomic operations; 15 % of the 15-state filter's time)
+@compiled(inline="always")
 def has_lever(pt: Point) -> bool:
     """Whether the antenna is away from the IMU (the lever-arm terms are skipped otherwise)."""
     return pt.lever[0] != 0.0 or pt.lever[1] != 0.0 or pt.lever[2] != 0.0
