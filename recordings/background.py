@@ -3,7 +3,7 @@
 ``replay run`` opens the ``.rrd`` before the filter starts: the covariance history goes to it
 chunk by chunk as the filter makes it (:data:`fusion.filter.CovarianceSink`), so that it is
 never held whole, and the rest of the run follows once complete. The thread imports rerun-sdk
-(and the pyarrow and pandas it loads, ~0.85 s), converts and logs each chunk while the
+(and the pyarrow it loads, ~0.5 s), converts and logs each chunk while the
 filter's compiled loop, which releases the GIL, computes the next: on two cores the recording
 costs the run little wall time.
 
