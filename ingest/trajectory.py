@@ -365,9 +365,9 @@ def _sensed_one(coef, x0, step, t, val, c, f, w):
     lat, dlat, ddlat = val[0, 0], val[0, 1], val[0, 2]
     dlon, ddlon = val[1, 1], val[1, 2]
     h, dh, ddh = val[2, 0], val[2, 1], val[2, 2]
-    m, n = _radii_of_sin(np.sin(lat))
-    dm, dn = _radii_derivative(lat)
     cl, sl = np.cos(lat), np.sin(lat)
+    m, n = _radii_of_sin(sl)
+    dm, dn = _radii_derivative(lat)
     vn, vh, ve = (m + h) * dlat, dh, (n + h) * cl * dlon
     an = (dm * dlat + dh) * dlat + (m + h) * ddlat
     ae = (dn * dlat + dh) * cl * dlon - (n + h) * sl * dlat * dlon + (n + h) * cl * ddlon
@@ -376,7 +376,7 @@ def _sensed_one(coef, x0, step, t, val, c, f, w):
     # f_n = dv/dt + (2 W_ie + w_en) x v - g_n
     a0, a1, a2 = 2.0 * wie_n + wen_n, 2.0 * wie_h + wen_h, wen_e
     fn = an + a1 * ve - a2 * vh
-    fh = ddh + a2 * vn - a0 * ve + _gravity_of_sin(np.sin(lat), h)
+    fh = ddh + a2 * vn - a0 * ve + _gravity_of_sin(sl, h)
     fe = ae + a0 * vh - a1 * vn
     psi, th, ga = val[3, 0], val[4, 0], val[5, 0]
     dpsi, dth, dga = val[3, 1], val[4, 1], val[5, 1]

@@ -268,9 +268,8 @@ def cmd_compare(args) -> int:
     closing.start()
     wall = time.perf_counter() - t0
     from foundation.progress import console
-    from recordings.compare import write_compare_recording
+    from recordings.compare import write_compare_recording  # waits for the thread's import
 
-    importing.join()
     write_csv(csv_out, rows)
     write_compare_recording(rrd_out, rows, p.labels, markdown_table(rows, p.labels))
     closing.join()

@@ -29,14 +29,25 @@ def test_compiled_wrap_equals_wrap_pi():
 
 
 def test_compiled_rotation_vector_equals_rodrigues():
+    from scipy.spatial.transform import Rotation
+
     from fusion.rotation import rotvec2mat
-    from fusion.strapdown import _rotvec2mat
+    from fusion.strapdown import SERIES_ANGLE_RAD, _rotvec2mat
 
     rng = np.random.default_rng(4)
-    # small (the series branch), ordinary, and up to pi
-    vectors = np.r_[rng.normal(0, 1e-7, (20, 3)), rng.normal(0, 0.3, (20, 3)), [[0, 0, np.pi]]]
+    # small, up to the end of the kernel's series branch, ordinary, and up to pi
+    axes = rng.normal(size=(6, 3))
+    edge = [a * u / np.linalg.norm(u) for a in (1e-4, 0.999 * SERIES_ANGLE_RAD) for u in axes]
+    vectors = np.r_[
+        [[0, 0, 0]],
+        rng.normal(0, 1e-7, (20, 3)),
+        edge,
+        rng.normal(0, 0.3, (20, 3)),
+        [[0, 0, np.pi]],
+    ]
     out = np.empty((3, 3))
     for v in vectors:
         _rotvec2mat(v, out)
         np.testing.assert_allclose(out, rotvec2mat(v), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=4e-16)
         np.testing.assert_allclose(out @ out.T, np.eye(3), atol=1e-15)

@@ -10,11 +10,9 @@ from fusion.profile import load_profile
 from fusion.rotation import euler2mat
 from fusion.strapdown import (
     NEAR_RAD,
-    SERIES_ANGLE_RAD,
     NavState,
     Strapdown,
     _integrate,
-    _rotvec2mat,
     _sin_cos_near,
 )
 from ingest.pipeline import build_streams
@@ -134,18 +132,3 @@ def test_sin_cos_near_a_known_angle_are_libms(d) -> None:
         s, c = _sin_cos_near(np.sin(a0), np.cos(a0), a0, a0 + d)
         assert abs(s - np.sin(a0 + d)) <= 2 * np.spacing(1.0)
         assert abs(c - np.cos(a0 + d)) <= 2 * np.spacing(1.0)
-
-
-@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-6, 1e-4, 0.999 * SERIES_ANGLE_RAD, 0.05, 2.0])
-def test_rodrigues_against_scipy(angle) -> None:
-    # series below SERIES_ANGLE_RAD, sine and cosine above: both the rotation scipy makes
-    from scipy.spatial.transform import Rotation
-
-    rng = np.random.default_rng(7)
-    for _ in range(20):
-        axis = rng.normal(size=3)
-        v = angle * axis / np.linalg.norm(axis)
-        out = np.empty((3, 3))
-        _rotvec2mat(v, out)
-        np.testing.assert_allclose(out, Rotation.from_rotvec(v).as_matrix(), rtol=0, atol=4e-16)
-        np.testing.assert_allclose(out @ out.T, np.eye(3), rtol=0, atol=4e-16)
