@@ -34,7 +34,7 @@ from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
 from fusion.streams import Streams
 from fusion.summary import Figures, run_figures
-from recordings.background import BackgroundRecording
+from recordings.background import BackgroundRecording, settle_arrow_without_pandas
 
 if TYPE_CHECKING:  # the pipeline (and its spline fitting) is imported only when ingesting
     from ingest.pipeline import IngestReport
@@ -317,6 +317,7 @@ def cmd_run(args) -> int:
         # by chunk; the smoother needs that history, and its transitions, whole: they go to
         # temporary files (fusion.history), and it writes its own recording.
         recording, history = None, None
+        settle_arrow_without_pandas()  # a run reusing its MCAP imports no pandas
         if args.smooth:
             history = RunHistory(config.layout.size)
         else:
