@@ -346,7 +346,7 @@ def system_matrix(lin: Linearisation, layout: Layout = LAYOUT_33) -> tuple[NDArr
     return f[np.ix_(keep, keep)], g[keep]
 
 
-@compiled
+@compiled(nogil=True)
 def _system_matrices_kernel(lat, h, v, euler, w_ib, f_b, keep, out):
     f_full, g_full = np.empty((_N_ALL, _N_ALL)), np.empty((_N_ALL, 6))
     n = len(keep)
@@ -409,7 +409,7 @@ def process_noise(a, gq, dt):
     return 0.5 * (a @ gq @ a.T + gq) * dt
 
 
-@compiled
+@compiled(nogil=True)
 def _transitions_kernel(f, dt, n_rows, out):
     for s in range(f.shape[0]):
         phi = transition(f[s] * dt[s], n_rows)

@@ -46,7 +46,10 @@ threads: :mod:`fusion.blas_threads`; the nine-motion study's quantities and mode
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,6 +90,11 @@ CHUNK_WINDOWS = 64
 #: that they reach back to): its (nodes, n, n) transitions are then ~9 MB, where those of the
 #: 4320 nodes of a 24 h flight took 38 MB
 NODE_BLOCK = 1024
+#: threads the chunks of a block are computed on (the run's other work is done by then:
+#: il96's mu, mu_i 0.25 -> 0.16 s on two cores)
+THREADS = 2
+
+T = TypeVar("T")
 
 
 _L = LAYOUT_ALL
@@ -381,17 +389,29 @@ def run_nodes(
     """
     ends, stride = lattice.ends, lattice.stride
     per_chunk = max(chunk_steps // stride, 1)
-    parts = []
     points = _run_points(result, profile) if points is None else points
     first_node, last_node, _ = nodes.indices(len(ends))
-    for a in range(first_node, last_node, per_chunk):
+
+    def one(a: int) -> tuple[NDArray, NDArray]:
         chunk_ends = ends[a : min(a + per_chunk, last_node)]
         first = int(ends[a - 1]) + 1 if a else 0  # the first step of node a's segment
         steps = slice(first, int(chunk_ends[-1]) + 1)
         lin = _linearise_points(points, steps, profile, result.filt.layout)
-        parts.append(lattice_nodes(lin, chunk_ends - first, stride))
+        return lattice_nodes(lin, chunk_ends - first, stride)
+
+    parts = _in_threads(one, range(first_node, last_node, per_chunk))
     psi, rows = zip(*parts, strict=True)
     return np.concatenate(psi), np.concatenate(rows)
+
+
+def _in_threads(fn: Callable[[int], T], starts: range) -> list[T]:
+    """``fn`` of each chunk start, in order, on :data:`THREADS` threads: the chunks are
+    independent and their work (the compiled F, Phi and H, numpy's products and SVD) releases
+    the GIL, so each chunk's values are those of a loop over them."""
+    if THREADS < 2 or len(starts) < 2:
+        return [fn(a) for a in starts]
+    with ThreadPoolExecutor(THREADS) as pool:
+        return list(pool.map(fn, starts))
 
 
 #: what :class:`ObservabilitySeries` keeps of :func:`spectra`
@@ -429,7 +449,8 @@ def window_spectra(
     """
     n_ends, n_st = len(rows), layout.size
     parts: dict[str, list[NDArray]] = {k: [] for k in _SERIES_MEASURES}
-    for a in range(first, n_ends, chunk_windows):
+
+    def one(a: int) -> dict[str, NDArray]:
         lo, b = max(a - n_nodes + 1, 0), min(a + chunk_windows, n_ends)
         r = rows[lo:b]
         m_all = np.zeros((b - lo, n_nodes, 6, n_st))
@@ -439,7 +460,9 @@ def window_spectra(
             nxt[1:] = _right_multiply(r[:-1], psi[lo + 1 : b], layout)
             r = nxt
             m_all[:, m] = r
-        out = spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
+        return spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
+
+    for out in _in_threads(one, range(first, n_ends, chunk_windows)):
         for k, v in parts.items():
             v.append(out[k])
     return {k: np.concatenate(v) for k, v in parts.items()}

@@ -234,3 +234,32 @@ def test_batched_h_equals_the_numpy_oracle(layout, lever):
         ins = NavState.from_euler(lat[k], 0.3, h[k], v[k], euler[k])
         ref = measurement_reference(ins, w[k], lever, layout)[2]
         np.testing.assert_allclose(batched[k], ref, rtol=1e-12, atol=1e-12)
+
+
+def test_compiling_shares_its_warning_filter_between_threads():
+    # observability's chunks enter it on two threads at once: the filter holds while any is
+    # inside, and the filters are the caller's again once the last leaves
+    import threading
+    import warnings
+
+    from fusion.measurements import compiling
+
+    before = warnings.filters[:]
+    inside, leave = threading.Event(), threading.Event()
+
+    def other() -> None:
+        with compiling():
+            inside.set()
+            leave.wait(10)
+
+    thread = threading.Thread(target=other)
+    with compiling():
+        thread.start()
+        assert inside.wait(10)
+        held = warnings.filters[:]
+    # the first in has left, the other thread is still inside: the filter stays
+    assert warnings.filters == held and len(held) == len(before) + 1
+    assert held[0][1].pattern.startswith("First-class function type")
+    leave.set()
+    thread.join()
+    assert warnings.filters == before

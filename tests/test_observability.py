@@ -200,6 +200,24 @@ def test_fill_in_node_blocks_equals_all_nodes_at_once(monkeypatch, block: int):
     np.testing.assert_array_equal(result.filt.mu_i, mu_i)
 
 
+def test_fill_on_threads_equals_one_thread(monkeypatch):
+    """The chunks computed two at a time (:data:`fusion.observability.THREADS`) give the
+    measures of one chunk after the other, bit for bit: 85 nodes, chunks of 40 steps and of
+    5 windows, so both loops have many chunks."""
+    traj = ms.motion_trajectory("psi_rotation", DURATION_S)
+    result, _ = ms.run_motion(ms.motion_streams(traj, DURATION_S, PROFILE, 0), PROFILE)
+    assert ob.THREADS == 2
+    threads = ob.fill(result, PROFILE, 200.0, 7.0, chunk_steps=40, chunk_windows=5)
+    mu, mu_i = result.filt.mu.copy(), result.filt.mu_i.copy()
+    monkeypatch.setattr(ob, "THREADS", 1)
+    one = ob.fill(result, PROFILE, 200.0, 7.0, chunk_steps=40, chunk_windows=5)
+    assert len(one.ends) > 10 * 5
+    for name in ("rank", "singular", "log10_mu", "log10_pdet", "mu_i", "null_projection"):
+        np.testing.assert_array_equal(getattr(threads, name), getattr(one, name), err_msg=name)
+    np.testing.assert_array_equal(result.filt.mu, mu)
+    np.testing.assert_array_equal(result.filt.mu_i, mu_i)
+
+
 # --- the stationary base --------------------------------------------------------------------------
 
 

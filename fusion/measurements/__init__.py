@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import threading
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -53,16 +54,35 @@ DATA_WIDTH = 6
 _KERNELS = tuple((m.residual, m.jacobian, m.noise, m.GROUP, m.ROWS) for m in SOURCES)
 
 
+#: the calls inside :func:`compiling`, and the filters' context, left when none is
+_compiling = {"calls": 0, "context": None}
+_compiling_lock = threading.Lock()
+
+
 @contextlib.contextmanager
 def compiling() -> Iterator[None]:
     """Around a call that may compile :func:`stack`: literal_unroll over the tuple of compiled
     functions makes numba warn that first-class function types are experimental; here the tuple
-    is a constant unrolled at compile time and no function value is passed at run time."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings(
-            "ignore", "First-class function type", category=NumbaExperimentalFeatureWarning
-        )
+    is a constant unrolled at compile time and no function value is passed at run time.
+
+    The warning filters are the process's: threads inside at once (observability's chunks)
+    share one filter, added by the first and taken away by the last (two overlapping
+    ``warnings.catch_warnings`` would restore each other's filters)."""
+    with _compiling_lock:
+        if _compiling["calls"] == 0:
+            _compiling["context"] = warnings.catch_warnings()
+            _compiling["context"].__enter__()
+            warnings.filterwarnings(
+                "ignore", "First-class function type", category=NumbaExperimentalFeatureWarning
+            )
+        _compiling["calls"] += 1
+    try:
         yield
+    finally:
+        with _compiling_lock:
+            _compiling["calls"] -= 1
+            if _compiling["calls"] == 0:
+                _compiling["context"].__exit__(None, None, None)
 
 
 class Aiding(NamedTuple):
@@ -190,7 +210,7 @@ def measurement_matrices(
     return out
 
 
-@compiled
+@compiled(nogil=True)
 def _batch(group, lat, h, v_n, euler, w_ib_b, pt, used, data, z, r, row0, n_rows, out):
     """:func:`stack` of ``group`` at every point, into ``out`` (S, m, n). The group comes in as
     an argument, an int64 as in the filter's call: the constant would be typed as a literal and
