@@ -54,6 +54,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.memory import return_freed_memory
 from fusion.blas_threads import single_threaded_blas
 from fusion.error_model import system_matrices, transition_matrices
 from fusion.measurements import measurement_matrices
@@ -460,7 +461,8 @@ def window_spectra(
             nxt[1:] = _right_multiply(r[:-1], psi[lo + 1 : b], layout)
             r = nxt
             m_all[:, m] = r
-        return spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
+        out = spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
+        return {k: out[k] for k in _SERIES_MEASURES}  # not V and M^+: 3.6 MB per chunk
 
     for out in _in_threads(one, range(first, n_ends, chunk_windows)):
         for k, v in parts.items():
@@ -600,11 +602,15 @@ def fill(
     import time
 
     t0 = time.perf_counter()
+    # what the caller let go (the 100 Hz streams) and what the chunks' threads free stays
+    # resident in their arenas otherwise: the 24 h flight's peak came from here (+40-60 MB)
+    return_freed_memory()
     with single_threaded_blas():
         t = np.asarray(result.t, dtype=float)
         lattice = NodeLattice.along(t, window_s, node_spacing_s)
         measures = _block_spectra(result, profile, lattice, chunk_steps, chunk_windows)
         series = ObservabilitySeries.of(t, lattice, measures, time.perf_counter() - t0)
+    return_freed_memory()
     result.filt.mu = series.per_step(series.log10_pdet)
     with np.errstate(divide="ignore"):
         result.filt.mu_i = series.per_step(np.log10(series.mu_i))
