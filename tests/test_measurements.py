@@ -244,7 +244,6 @@ def test_compiling_shares_its_warning_filter_between_threads():
 
     from fusion.measurements import compiling
 
-    before = warnings.filters[:]
     inside, leave = threading.Event(), threading.Event()
 
     def other() -> None:
@@ -252,14 +251,17 @@ def test_compiling_shares_its_warning_filter_between_threads():
             inside.set()
             leave.wait(10)
 
-    thread = threading.Thread(target=other)
-    with compiling():
-        thread.start()
-        assert inside.wait(10)
-        held = warnings.filters[:]
-    # the first in has left, the other thread is still inside: the filter stays
-    assert warnings.filters == held and len(held) == len(before) + 1
-    assert held[0][1].pattern.startswith("First-class function type")
-    leave.set()
-    thread.join()
-    assert warnings.filters == before
+    with warnings.catch_warnings():
+        warnings.resetwarnings()  # none of pytest's filters (it holds the same one already)
+        before = warnings.filters[:]
+        thread = threading.Thread(target=other)
+        with compiling():
+            thread.start()
+            assert inside.wait(10)
+            held = warnings.filters[:]
+        # the first in has left, the other thread is still inside: the filter stays
+        assert warnings.filters == held
+        assert len(held) == 1 and held[0][1].pattern.startswith("First-class function type")
+        leave.set()
+        thread.join()
+        assert warnings.filters == before == []
