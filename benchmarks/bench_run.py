@@ -14,7 +14,7 @@ il96.csv --outage 2000s`` as a user runs it (a fresh copy of the CSV, so the fir
 and the second reuses the MCAP), timed from the outside with its start-up. ``--first-run``
 clones the repository into a temporary folder, installs it into a fresh virtual environment
 and times ``replay run`` there: no numba kernel is cached yet, so it is the first run after an
-install. The figures are checked against the targets of the speed issues (#16; observability
+install (with ``--repeat N``, N fresh installs, their median). The figures are checked against the targets of the speed issues (#16; observability
 #15). Outputs go to a temporary folder.
 """
 
@@ -277,7 +277,9 @@ def main(argv: list[str]) -> None:
     repeat = int(argv[argv.index("--repeat") + 1]) if "--repeat" in argv else 1
     commands: dict[str, tuple[float, float]] = {}
     if "--first-run" in argv:  # first: a fresh install that does not work shows at once
-        commands["replay run, first after install"] = first_run()
+        # a median like every other figure: one fresh clone and environment per run
+        firsts = [first_run() for _ in range(repeat)]
+        commands["replay run, first after install"] = tuple(np.median(firsts, axis=0))
     # the flights take turns, so that a slow spell of the machine does not favour one
     runs = [[flight_in_child(spec) for spec in specs] for _ in range(repeat)]
     flights = [median_run([r[i] for r in runs]) for i in range(len(specs))]
@@ -311,7 +313,8 @@ def main(argv: list[str]) -> None:
 def first_run() -> tuple[float, float]:
     """``replay run il96.csv --outage 2000s`` as the first command after an install: a fresh
     clone of this repository installed into a fresh virtual environment (pip's own cache makes
-    that quick; it is not timed), so no numba kernel is cached yet."""
+    that quick; it is not timed, nor is writing its files to disk), so no numba kernel is
+    cached yet."""
     with tempfile.TemporaryDirectory() as tmp:
         clone, venv = Path(tmp) / "replay", Path(tmp) / "venv"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
@@ -319,6 +322,7 @@ def first_run() -> tuple[float, float]:
         python = str(venv / "bin" / "python")
         pip = [python, "-m", "pip", "install", "-q", "-e", str(clone)]
         subprocess.run(pip, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.sync()  # the install's files on disk: the run starts on an idle machine
         run = [python, "-m", "replay.cli", "run", "il96.csv", "--outage", OUTAGE]
         return in_child(run, cwd=clone)[:2]
 
