@@ -14,8 +14,9 @@ il96.csv --outage 2000s`` as a user runs it (a fresh copy of the CSV, so the fir
 and the second reuses the MCAP), timed from the outside with its start-up. ``--first-run``
 clones the repository into a temporary folder, installs it into a fresh virtual environment
 and times ``replay run`` there: no numba kernel is cached yet, so it is the first run after an
-install (with ``--repeat N``, N fresh installs, their median). The figures are checked against the targets of the speed issues (#16; observability
-#15). Outputs go to a temporary folder.
+install (with ``--repeat N``, N fresh installs, their median). The figures are checked
+against the targets of the speed issues (#16; observability #15). Outputs go to a temporary
+folder.
 """
 
 from __future__ import annotations
