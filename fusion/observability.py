@@ -449,7 +449,6 @@ def window_spectra(
     ``null_projection`` as :func:`spectra` (without ``v`` and ``pinv``)
     """
     n_ends, n_st = len(rows), layout.size
-    parts: dict[str, list[NDArray]] = {k: [] for k in _SERIES_MEASURES}
 
     def one(a: int) -> dict[str, NDArray]:
         lo, b = max(a - n_nodes + 1, 0), min(a + chunk_windows, n_ends)
@@ -464,10 +463,8 @@ def window_spectra(
         out = spectra(m_all[a - lo :].reshape(b - a, n_nodes * 6, n_st), rtol)
         return {k: out[k] for k in _SERIES_MEASURES}  # not V and M^+: 3.6 MB per chunk
 
-    for out in _in_threads(one, range(first, n_ends, chunk_windows)):
-        for k, v in parts.items():
-            v.append(out[k])
-    return {k: np.concatenate(v) for k, v in parts.items()}
+    outs = _in_threads(one, range(first, n_ends, chunk_windows))
+    return {k: np.concatenate([out[k] for out in outs]) for k in _SERIES_MEASURES}
 
 
 @dataclass

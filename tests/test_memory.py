@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 
@@ -13,8 +14,6 @@ STATM = Path("/proc/self/statm")
 
 
 def _resident_mb() -> float:
-    import os
-
     return int(STATM.read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
