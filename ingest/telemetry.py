@@ -64,7 +64,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from foundation.errors import InputError
@@ -93,7 +92,7 @@ from ingest.telemetry_checks import (
     _check_specific_force,
     _check_units_against_positions,
 )
-from ingest.telemetry_csv import _empty_cells, _parse_csv, _Reader, one_aircraft
+from ingest.telemetry_csv import _Reader, blank_rows, read_table
 
 
 @dataclass
@@ -187,7 +186,7 @@ def read_telemetry(
     aircraft : str, optional
         In a file of several aircraft (``AIRCRAFT_COLUMNS``: several icao24 addresses or
         callsigns), the one to keep (either, case-insensitive); without it such a file is
-        refused with the list of aircraft (:func:`one_aircraft`).
+        refused with the list of aircraft (:func:`ingest.telemetry_csv.one_aircraft`).
 
     Returns
     -------
@@ -204,11 +203,10 @@ def read_telemetry(
     cmap = load_column_map(columns) if columns is not None else ColumnMap()
     data = read_bytes(path, "the telemetry file")
     sha256 = hashlib.sha256(data).hexdigest()
-    df, lines, _ = _parse_csv(path, data)
-    df, lines = one_aircraft(path, df, lines, aircraft)
-    r = _Reader(path, cmap, df, lines)
+    table, lines = read_table(path, data, aircraft)
+    r = _Reader(path, cmap, table, lines)
 
-    blank = _empty_cells(df).all(axis=1).to_numpy()
+    blank = blank_rows(table)
     if blank.all():
         raise InputError(
             "the file has a header but no data rows.",
@@ -306,11 +304,7 @@ def read_telemetry(
             r.col("wx_dps"),
         )
 
-    rows = {
-        name: df[name].to_numpy(dtype=float)[keep]
-        for name in df.columns
-        if pd.api.types.is_numeric_dtype(df[name]) and not pd.api.types.is_bool_dtype(df[name])
-    }
+    rows = {name: values[keep] for name, values in table.items() if values.dtype == np.float64}
     return Telemetry(
         source=path,
         sha256=sha256,

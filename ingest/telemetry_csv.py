@@ -1,8 +1,10 @@
 """The table of a telemetry CSV: parsing it, and reading its columns, cells, rows and time.
 
-:func:`_parse_csv` decodes the file (UTF-8, a BOM, any line ends), finds the delimiter, checks
-the header and gives each row its line in the file (:mod:`ingest.imu_csv` parses with it too);
-:func:`one_aircraft` keeps the rows of one aircraft of a file naming several (ADS-B);
+:func:`_header` decodes the file (UTF-8, a BOM, any line ends), finds the delimiter and checks
+the header; :func:`read_table` gives the columns and each row's line in the file, reading a
+table of plain numbers with numpy and any other with pandas (:func:`_parse_csv`, which
+:mod:`ingest.imu_csv` parses with too); :func:`one_aircraft` keeps the rows of one aircraft of a
+file naming several (ADS-B);
 :class:`_Reader` resolves the columns through the column map, turns the cells read into numbers,
 leaves out empty groups, drops incomplete and duplicate rows, sorts late rows into place and
 checks the time for steps back and gaps, and words every message (the file, the line, the
@@ -51,6 +53,11 @@ LIST_LINES = 10  # line numbers listed in a message before "... (N in all)"
 LIST_COLUMNS = 40  # column names listed in a message
 
 
+_EMPTY_FIX = (
+    "Export the telemetry again: the reader needs a header row naming the columns "
+    "(time_s, lat_deg, lon_deg, alt_m, ...) and one row per sample."
+)
+
 # ----------------------------------------------------------------------------------------------
 # small helpers for messages
 
@@ -76,16 +83,11 @@ def _fmt(x: float) -> str:
 # CSV parsing
 
 
-def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
-    """The table (all cells as pandas infers them), each row's file line, the delimiter."""
-    import pandas as pd
-
-    empty_fix = (
-        "Export the telemetry again: the reader needs a header row naming the columns "
-        "(time_s, lat_deg, lon_deg, alt_m, ...) and one row per sample."
-    )
+def _header(path: Path, data: bytes) -> tuple[str, str, list[str]]:
+    """The file's text (one line end), its delimiter and the header's column names; a file with
+    no text, no UTF-8, no header or a name given twice is refused here."""
     if not data.strip():
-        raise InputError("the file is empty.", empty_fix, path=path)
+        raise InputError("the file is empty.", _EMPTY_FIX, path=path)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -120,6 +122,20 @@ def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
                 where="line 1",
             )
         seen[n] = i
+    return text, sep, names
+
+
+def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
+    """The table (all cells as pandas infers them), each row's file line, the delimiter."""
+    text, sep, _ = _header(path, data)
+    df, lines = _pandas_table(path, text, sep)
+    return df, lines, sep
+
+
+def _pandas_table(path: Path, text: str, sep: str) -> tuple[pd.DataFrame, NDArray]:
+    """The table of :func:`_header`'s ``text`` as pandas infers its cells, each row's line."""
+    import pandas as pd
+
     try:
         # low_memory=False: one pass, so a stray text cell gives our message, not a DtypeWarning;
         # UTF-8 bytes, which the parser reads in place (a text buffer costs it a copy of the
@@ -137,7 +153,7 @@ def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
             where=f"line {m[1]}" if m else None,
         ) from None
     except pd.errors.EmptyDataError:
-        raise InputError("the file is empty.", empty_fix, path=path) from None
+        raise InputError("the file is empty.", _EMPTY_FIX, path=path) from None
     df.columns = [str(c).strip() for c in df.columns]
 
     # Row i is line i + 2 unless a quoted cell spans lines; then count with the csv module.
@@ -163,18 +179,87 @@ def _parse_csv(path: Path, data: bytes) -> tuple[pd.DataFrame, NDArray, str]:
         lines = np.asarray(starts[: len(df)], dtype=int)
         if len(lines) < len(df):  # csv and pandas disagree (stray quotes): count plainly
             lines = np.arange(2, len(df) + 2)
-    return df, lines, sep
+    return df, lines
 
 
-def _empty_cells(df: pd.DataFrame) -> pd.DataFrame:
-    """True where a cell is missing: NaN, empty or only white space."""
+#: what a cell of a plain numeric table is made of (with the delimiter and the line end)
+_PLAIN_CHARACTERS = "0123456789.+-eE"
+
+
+def read_table(
+    path: Path, data: bytes, aircraft: str | None = None
+) -> tuple[dict[str, NDArray], NDArray]:
+    """The columns of a telemetry file by name (float64 where numeric, bool, or the cells as
+    objects) and each row's line; the rows of one aircraft (:func:`one_aircraft`).
+
+    A table of plain numbers only (every cell a decimal number, no quotes, no blank line, one
+    aircraft) is read with numpy, as pandas would read it, bit for bit (``tests/test_telemetry``
+    compares them): pandas' import is a quarter of a second of every run from a CSV. Any other
+    table is pandas', with its inference of the cells and its messages."""
+    text, sep, names = _header(path, data)
+    plain = None if aircraft is not None else _plain_numbers(text, sep, names)
+    if plain is not None:
+        return plain, np.arange(2, len(next(iter(plain.values()))) + 2)
     import pandas as pd
 
-    empty = df.isna()
-    for c in df.columns:
-        if not pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c]):
-            empty[c] = empty[c] | (df[c].astype(str).str.strip() == "")
-    return empty
+    df, lines = _pandas_table(path, text, sep)
+    df, lines = one_aircraft(path, df, lines, aircraft)
+    columns = {}
+    for name in df.columns:
+        s = df[name]
+        if pd.api.types.is_bool_dtype(s):
+            columns[name] = s.to_numpy(dtype=bool)
+        elif pd.api.types.is_numeric_dtype(s):
+            columns[name] = s.to_numpy(dtype=float)
+        else:
+            columns[name] = s.to_numpy(dtype=object)
+    return columns, lines
+
+
+def _plain_numbers(text: str, sep: str, names: list[str]) -> dict[str, NDArray] | None:
+    """The columns of ``text`` when it is a table of plain numbers, else None.
+
+    As pandas reads such a table: a column of integers is read as integers (``-0`` is 0), any
+    other as floats, correctly rounded (as pandas' parser rounds them)."""
+    if not all(names) or any(n.lower() in AIRCRAFT_COLUMNS for n in names):
+        return None
+    body = text.partition("\n")[2]
+    body = body[:-1] if body.endswith("\n") else body
+    if not body or body.translate(str.maketrans("", "", _PLAIN_CHARACTERS + sep + "\n")):
+        return None
+    rows = body.split("\n")
+    if any(row.count(sep) != len(names) - 1 for row in rows):
+        return None  # a blank line or a row of another length: pandas's reading words it
+    cells = sep.join(rows).split(sep)
+    columns = {}
+    try:
+        for c, name in enumerate(names):
+            column = cells[c :: len(names)]
+            joined = "".join(column)
+            if "." in joined or "e" in joined or "E" in joined:
+                columns[name] = np.array(column, dtype=float)
+            else:
+                columns[name] = np.array(column, dtype=np.int64).astype(float)
+    except (ValueError, OverflowError):
+        return None  # "-", "1e", "1-2", an integer beyond int64: pandas's inference decides
+    return columns
+
+
+def blank_rows(columns: dict[str, NDArray]) -> NDArray:
+    """True for a row whose every cell is missing: NaN, empty or only white space."""
+    blank = None
+    for values in columns.values():
+        if values.dtype == np.float64:
+            empty = np.isnan(values)
+        elif values.dtype == bool:
+            empty = np.zeros(len(values), dtype=bool)
+        else:  # cells of a table pandas read
+            import pandas as pd
+
+            cells = pd.Series(values)
+            empty = (cells.isna() | (cells.astype(str).str.strip() == "")).to_numpy()
+        blank = empty if blank is None else blank & empty
+    return blank if blank is not None else np.zeros(0, dtype=bool)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -185,8 +270,10 @@ class _Reader:
     """One read: the file, its table and the decisions taken so far (kept together so that
     every message can name the file, the lines and the column the way the file spells it)."""
 
-    def __init__(self, path: Path, cmap: ColumnMap, df: pd.DataFrame, lines: NDArray) -> None:
-        self.path, self.cmap, self.df, self.lines = path, cmap, df, lines
+    def __init__(
+        self, path: Path, cmap: ColumnMap, columns: dict[str, NDArray], lines: NDArray
+    ) -> None:
+        self.path, self.cmap, self.columns, self.lines = path, cmap, columns, lines
         self.warnings: list[str] = []
         self.file_col: dict[str, str] = {}  # canonical -> the file's column
         self.missing_mapped: dict[str, tuple[str, ...]] = {}
@@ -210,7 +297,7 @@ class _Reader:
     # -- columns
 
     def resolve(self) -> None:
-        found = list(self.df.columns)
+        found = list(self.columns)
         claimed = {a for alts in self.cmap.names.values() for a in alts}
         for canon in self.cmap.canonical_names():
             if canon in self.cmap.names:
@@ -325,32 +412,11 @@ class _Reader:
 
     def to_numbers(self, used: list[str]) -> None:
         """Turn the read columns into float; a cell that is not a number is an error."""
-        import pandas as pd
-
         for canon in used:
             fname = self.file_col[canon]
-            s = self.df[fname]
-            if pd.api.types.is_bool_dtype(s):
-                s = s.astype(object).astype(str)
-            if not pd.api.types.is_numeric_dtype(s):
-                text = s.astype(object).where(s.notna(), "").astype(str).str.strip()
-                num = pd.to_numeric(text.where(text != ""), errors="coerce")
-                bad = np.flatnonzero((num.isna() & (text != "")).to_numpy())
-                if bad.size:
-                    more = (
-                        f" ({bad.size - 1} more cells of it are not numbers)"
-                        if bad.size > 1
-                        else ""
-                    )
-                    raise self.error(
-                        f"the cell {text.iloc[bad[0]]!r} in {self.col(canon)} is not a "
-                        f"number{more}.",
-                        "The columns that are read must hold plain numbers with a '.' decimal "
-                        "point (an empty cell for a missing value); correct or delete the row.",
-                        where=f"line {self.lines[bad[0]]}, column '{fname}'",
-                    )
-                s = num
-            values = s.to_numpy(dtype=float)
+            values = self.columns[fname]
+            if values.dtype != np.float64:  # cells of a table pandas read
+                values = self.numbers_of_cells(canon, fname, values)
             inf = np.flatnonzero(np.isinf(values))
             if inf.size:
                 raise self.error(
@@ -358,7 +424,29 @@ class _Reader:
                     "Leave the cell empty for a missing value, or correct or delete the row.",
                     where=f"line {self.lines[inf[0]]}, column '{fname}'",
                 )
-            self.df[fname] = values
+            self.columns[fname] = values
+
+    def numbers_of_cells(self, canon: str, fname: str, cells: NDArray) -> NDArray:
+        """The numbers of a column of bool or text cells; a cell that is not one is an error."""
+        import pandas as pd
+
+        s = pd.Series(cells)
+        if pd.api.types.is_bool_dtype(s):
+            s = s.astype(object).astype(str)
+        if not pd.api.types.is_numeric_dtype(s):
+            text = s.astype(object).where(s.notna(), "").astype(str).str.strip()
+            num = pd.to_numeric(text.where(text != ""), errors="coerce")
+            bad = np.flatnonzero((num.isna() & (text != "")).to_numpy())
+            if bad.size:
+                more = f" ({bad.size - 1} more cells of it are not numbers)" if bad.size > 1 else ""
+                raise self.error(
+                    f"the cell {text.iloc[bad[0]]!r} in {self.col(canon)} is not a number{more}.",
+                    "The columns that are read must hold plain numbers with a '.' decimal "
+                    "point (an empty cell for a missing value); correct or delete the row.",
+                    where=f"line {self.lines[bad[0]]}, column '{fname}'",
+                )
+            s = num
+        return s.to_numpy(dtype=float)
 
     def drop_incomplete(self, keep: NDArray, groups: dict[str, tuple[str, ...]]) -> NDArray:
         """Leave out empty optional groups; drop the few rows with NaN in the read columns."""
@@ -397,17 +485,19 @@ class _Reader:
         )
 
     def values(self, canonical: str) -> NDArray:
-        return self.df[self.file_col[canonical]].to_numpy(dtype=float)
+        return np.asarray(self.columns[self.file_col[canonical]], dtype=float)
 
     def drop_duplicates(self, keep: NDArray, used: list[str]) -> NDArray:
+        """Drop the kept rows equal to an earlier kept row in every column of ``used`` (which
+        hold no NaN in kept rows: :meth:`drop_incomplete`); 0 and -0 are equal, as in pandas."""
         idx = np.flatnonzero(keep)
-        sub = self.df.iloc[idx][[self.file_col[c] for c in used]]
-        dup = sub.duplicated(keep="first").to_numpy()
+        rows = np.column_stack([self.values(c)[idx] for c in used]) + 0.0  # -0 -> 0
+        _, first, codes = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        original_pos = first[codes.reshape(-1)]  # the first row equal to each
+        dup = original_pos != np.arange(len(idx))
         if not dup.any():
             return keep
-        codes = sub.groupby(list(sub.columns), sort=False).ngroup().to_numpy()
-        _, first = np.unique(codes, return_index=True)
-        original = idx[first[codes]]
+        original = idx[original_pos]
         pairs = [
             f"line {self.lines[i]} (= line {self.lines[o]})"
             for i, o in zip(idx[dup], original[dup], strict=True)

@@ -88,23 +88,32 @@ def test_the_run_tables_are_printed_without_pandas() -> None:
     assert run.stdout.split() == ["False"]
 
 
-def test_a_run_reusing_its_mcap_imports_no_pandas(synthetic_csv, tmp_path) -> None:
-    # pyarrow's first conversion of a list imported pandas in the recording's thread (0.3 s
-    # and 45 MB); the run settles pyarrow's look for it without pandas
-    flight = tmp_path / "flight.csv"
-    flight.write_bytes(synthetic_csv.read_bytes())
-    first = [sys.executable, "-m", "replay.cli", "run", str(flight), "--outage", "120s", "--quiet"]
-    assert subprocess.run(first, capture_output=True, text=True).returncode == 0
-    again = str(first[3:] + ["-o", str(tmp_path / "again.rrd")])
+def _run_probe(args: list[str]) -> tuple[list[str], str]:
+    """``replay`` with ``args`` in a fresh interpreter: (its exit code and whether pandas was
+    imported, as printed; its stderr)."""
     probe = (
         "import sys\nfrom replay.cli import main\n"
-        f"code = main({again})\n"
+        f"code = main({args!r})\n"
         "print(code, 'pandas' in sys.modules)\n"
     )
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.split()[-2:] == ["0", "False"], run.stderr
-    assert "reused" in run.stderr
+    return run.stdout.split()[-2:], run.stderr
+
+
+def test_runs_from_a_plain_csv_and_reusing_its_mcap_import_no_pandas(
+    synthetic_csv, tmp_path
+) -> None:
+    # a table of plain numbers is read without pandas (ingest.telemetry_csv.read_table: 0.25 s
+    # of every run from a CSV); pyarrow's first conversion of a list imported pandas in the
+    # recording's thread (0.3 s and 45 MB); the run settles pyarrow's look for it without pandas
+    flight = tmp_path / "flight.csv"
+    flight.write_bytes(synthetic_csv.read_bytes())
+    first = ["run", str(flight), "--outage", "120s", "--quiet"]
+    assert _run_probe(first)[0] == ["0", "False"]
+    out, stderr = _run_probe(first + ["-o", str(tmp_path / "again.rrd")])
+    assert out == ["0", "False"], stderr
+    assert "reused" in stderr
     # the recording made that way reads back: the same figures as the first one
     from recordings.report import read_figures
 

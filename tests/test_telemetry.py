@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pandas as pd
@@ -16,8 +17,9 @@ from foundation.errors import InputError
 from foundation.units import FACTORS, FOOT, KNOT, STANDARD_GRAVITY
 from ingest import frames
 from ingest.column_map import CANONICAL, MAPS_DIR, load_column_map, shipped_maps
-from ingest.telemetry import read_telemetry
+from ingest.telemetry import Telemetry, read_telemetry
 
+BUNDLED = Path(__file__).resolve().parents[1] / "il96.csv"
 EARTH_RADIUS_M = 6371e3  # spherical approximation, ample for a synthetic track
 FT_PER_MIN = FACTORS["ft/min"]
 
@@ -350,6 +352,107 @@ def test_property_canonical_round_trip(tmp_path, df):
     np.testing.assert_array_equal(tel.f_b, df[["fx_mps2", "fy_mps2", "fz_mps2"]].to_numpy())
     for name in df.columns:
         np.testing.assert_array_equal(tel.rows[name], df[name])
+
+
+# ---------------------------------------------------------------------------------------------
+# a table of plain numbers, read without pandas: the same telemetry as pandas' reading
+
+
+def read_by_pandas(path: Path, **options) -> Telemetry:
+    """:func:`read_telemetry` with every table parsed by pandas (the reference)."""
+    with mock.patch("ingest.telemetry_csv._plain_numbers", return_value=None):
+        return read_telemetry(path, **options)
+
+
+def assert_same_telemetry(a: Telemetry, b: Telemetry) -> None:
+    for name in ("t", "lat", "lon", "h", "v_n", "euler", "f_b", "w_b", "line", "breaks"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:  # bit for bit: the MCAP of a plain table is the one pandas' gives
+            assert x.dtype == y.dtype and x.shape == y.shape, name
+            assert x.tobytes() == y.tobytes(), name
+    assert list(a.rows) == list(b.rows)
+    for name in a.rows:
+        assert a.rows[name].tobytes() == b.rows[name].tobytes(), name
+    assert (a.t0, a.warnings, a.noise) == (b.t0, b.warnings, b.noise)
+
+
+def read_plain(path: Path, **options) -> Telemetry:
+    """:func:`read_telemetry` of a table that must be read without pandas."""
+    with mock.patch("ingest.telemetry_csv._pandas_table", side_effect=AssertionError):
+        return read_telemetry(path, **options)
+
+
+def test_plain_table_is_read_without_pandas_as_pandas_reads_it():
+    if not BUNDLED.exists():
+        pytest.skip("il96.csv is not generated yet")
+    assert_same_telemetry(read_plain(BUNDLED), read_by_pandas(BUNDLED))
+
+
+def test_plain_cells_of_every_form_read_as_pandas_reads_them(tmp_path):
+    rows = [r.split(",") for r in flight(40).to_csv(index=False, float_format="%.17g").split()]
+    col = {name: i for i, name in enumerate(rows[0])}
+
+    def cell(k: int, name: str, text: str) -> None:
+        rows[k][col[name]] = text
+
+    # a column of integers is read as integers by pandas (-0 is 0; vu_mps, roll_deg, wz_dps
+    # are such columns), any other as floats (-0.0 stays -0.0); signs, exponents, leading and
+    # trailing points, leading zeros; an extra column carried along
+    cell(2, "roll_deg", "-0")
+    cell(3, "vu_mps", "+5")
+    cell(4, "wz_dps", "000")
+    cell(3, "pitch_deg", "-0.0")
+    cell(5, "pitch_deg", "+3.")
+    cell(6, "pitch_deg", ".3E+01")
+    cell(7, "heading_deg", "3e1")
+    cell(8, "fz_mps2", "-.5e-3")
+    rows[0].append("count")
+    for k in range(1, len(rows)):
+        rows[k].append(["-0", "+5", "007", "12", "-3"][k % 5])
+    # a duplicate row (0 and -0 are equal), dropped with a warning naming both lines
+    cell(11, "fz_mps2", "0.0")
+    rows.insert(12, list(rows[11]))
+    cell(12, "fz_mps2", "-0.0")
+    for name, sep, end in (("comma.csv", ",", "\n"), ("semi.csv", ";", "\r\n")):
+        path = write_text(tmp_path, end.join(sep.join(r) for r in rows) + end, name)
+        fast = read_plain(path)
+        assert any("identical to an earlier row" in w for w in fast.warnings)
+        assert_same_telemetry(fast, read_by_pandas(path))
+    assert np.signbit(fast.euler[2, 1]) and not np.signbit(fast.euler[1, 2])
+    # late rows sorted into place, no line end after the last row, a byte-order mark
+    late = rows[:20] + [rows[21], rows[20]] + rows[22:]
+    path = tmp_path / "late.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + "\n".join(",".join(r) for r in late).encode())
+    fast = read_plain(path, sort=True)
+    assert any("sorted 1 row" in w for w in fast.warnings)
+    assert_same_telemetry(fast, read_by_pandas(path, sort=True))
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda r: r.replace(",", ",,", 1),  # an empty cell
+        lambda r: r.replace(",", ", ", 1),  # white space
+        lambda r: r.replace(",", ',"', 1) + '"',  # quotes
+        lambda r: r + "\n",  # a blank line
+        lambda r: r + ",1",  # a cell too many
+        lambda r: r.rsplit(",", 1)[0] + ",nan",
+        lambda r: r.rsplit(",", 1)[0] + ",inf",
+        lambda r: r.rsplit(",", 1)[0] + ",1e",
+        lambda r: r.rsplit(",", 1)[0] + ",-",
+        lambda r: r.rsplit(",", 1)[0] + ",99999999999999999999",  # beyond int64
+    ],
+)
+def test_any_other_table_is_left_to_pandas(edit):
+    from ingest.telemetry_csv import _plain_numbers
+
+    rows = ["a,b,c", "1,2.5,3", "2,3.5,4", "3,4.5,5"]
+    assert _plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is not None
+    rows[2] = edit(rows[2])
+    assert _plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is None
+    # an aircraft's column (ADS-B): pandas' reading picks the aircraft
+    assert _plain_numbers("a,icao24\n1,400123\n", ",", ["a", "icao24"]) is None
 
 
 # ---------------------------------------------------------------------------------------------
