@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from foundation.arrow import settle_arrow_without_pandas
 from foundation.errors import InputError
 from ingest.column_map import (
     ANGULAR_RATE,
@@ -219,29 +220,37 @@ def read_table(
 def _plain_numbers(text: str, sep: str, names: list[str]) -> dict[str, NDArray] | None:
     """The columns of ``text`` when it is a table of plain numbers, else None.
 
-    As pandas reads such a table: a column of integers is read as integers (``-0`` is 0), any
-    other as floats, correctly rounded (as pandas' parser rounds them)."""
+    Parsed by pyarrow's CSV reader (rerun's dependency, loaded by every run; 50 ns a cell on
+    two threads), as pandas reads such a table: a column of integers as integers (``-0`` is 0),
+    any other as correctly rounded floats (pandas' parser rounds them so)."""
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+
     if not all(names) or any(n.lower() in AIRCRAFT_COLUMNS for n in names):
         return None
     body = text.partition("\n")[2]
-    body = body[:-1] if body.endswith("\n") else body
-    if not body or body.translate(str.maketrans("", "", _PLAIN_CHARACTERS + sep + "\n")):
+    if not body.strip() or body.translate(str.maketrans("", "", _PLAIN_CHARACTERS + sep + "\n")):
         return None
-    rows = body.split("\n")
-    if any(row.count(sep) != len(names) - 1 for row in rows):
-        return None  # a blank line or a row of another length: pandas's reading words it
-    cells = sep.join(rows).split(sep)
-    columns = {}
+    # pyarrow reads "+5" as a float, pandas as an integer: a '+' but an exponent's is left
+    if body.count("+") != body.count("e+") + body.count("E+"):
+        return None
+    settle_arrow_without_pandas()  # else pyarrow's reader imports it, to look for it
     try:
-        for c, name in enumerate(names):
-            column = cells[c :: len(names)]
-            joined = "".join(column)
-            if "." in joined or "e" in joined or "E" in joined:
-                columns[name] = np.array(column, dtype=float)
-            else:
-                columns[name] = np.array(column, dtype=np.int64).astype(float)
-    except (ValueError, OverflowError):
-        return None  # "-", "1e", "1-2", an integer beyond int64: pandas's inference decides
+        table = pa_csv.read_csv(
+            io.BytesIO(body.encode("ascii")),
+            read_options=pa_csv.ReadOptions(column_names=names),
+            parse_options=pa_csv.ParseOptions(delimiter=sep, ignore_empty_lines=False),
+        )
+    except pa.ArrowInvalid:
+        return None  # a row of another length, a column whose type changes down the file
+    columns = {}
+    for name, column in zip(names, table.columns, strict=True):
+        if column.null_count or column.type not in (pa.int64(), pa.float64()):
+            return None  # an empty cell or a blank line (nulls), "1-2", a date: pandas decides
+        values = column.to_numpy().astype(np.float64)
+        if column.type == pa.float64() and np.any(np.abs(values) >= 2.0**63):
+            return None  # perhaps an integer beyond int64, which pandas keeps as text
+        columns[name] = values
     return columns
 
 

@@ -9,15 +9,13 @@ costs the run little wall time.
 
 Only the standard library is imported here; :mod:`recordings.rrd` is imported by the thread.
 pyarrow's one look for pandas is made without pandas before it starts
-(:func:`settle_arrow_without_pandas`).
+(:func:`foundation.arrow.settle_arrow_without_pandas`).
 """
 
 from __future__ import annotations
 
 import contextvars
-import importlib.abc
 import queue
-import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,39 +30,6 @@ if TYPE_CHECKING:
 #: chunks of covariance waiting to be logged (each KERNEL_CHUNK steps, 4.4 MB for 33
 #: states): enough to cover the import while the filter runs, and a bound on the memory
 MAX_WAITING = 8
-
-
-class _PandasOutOfReach(importlib.abc.MetaPathFinder):
-    """Makes ``import pandas`` fail, for as long as it is first on ``sys.meta_path``."""
-
-    def find_spec(self, name, path=None, target=None):  # noqa: ANN001, ANN201
-        if name == "pandas":
-            raise ModuleNotFoundError("pandas is out of reach here", name=name)
-        return None
-
-
-def settle_arrow_without_pandas() -> None:
-    """Give pyarrow its answer "no pandas" without importing pandas, if nothing has yet.
-
-    pyarrow's first conversion of a Python list (rerun makes them from the blueprint on)
-    asks whether pandas is installed by importing it: in ``replay run`` reusing its MCAP,
-    which uses no pandas otherwise, 0.3-0.4 s of the recording's thread holding the GIL
-    beside the filter's start, and 45 MB. pyarrow asks once and keeps the answer for that
-    question (is this argument a pandas object?), which nothing recorded is; its explicit
-    pandas conversions (``Table.from_pandas``, ``to_pandas``) still import pandas when called.
-    Call it on the main thread before the recording's thread starts: pandas is out of reach
-    of every thread while pyarrow looks.
-    """
-    if "pandas" in sys.modules:
-        return
-    import pyarrow as pa
-
-    finder = _PandasOutOfReach()
-    sys.meta_path.insert(0, finder)
-    try:
-        pa.array([0])  # pyarrow's look: pandas not found
-    finally:
-        sys.meta_path.remove(finder)
 
 
 class BackgroundRecording:

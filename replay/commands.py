@@ -12,6 +12,7 @@ import numpy as np
 from rich.console import Console
 from rich.markup import escape
 
+from foundation.arrow import settle_arrow_without_pandas
 from foundation.atomic import output_path, refuse_existing, refuse_input_as_output
 from foundation.errors import InputError
 from foundation.progress import Stages, console, table
@@ -34,7 +35,7 @@ from fusion.profile import Profile, load_profile
 from fusion.result import RunResult
 from fusion.streams import Streams
 from fusion.summary import Figures, run_figures
-from recordings.background import BackgroundRecording, settle_arrow_without_pandas
+from recordings.background import BackgroundRecording
 
 if TYPE_CHECKING:  # the pipeline (and its spline fitting) is imported only when ingesting
     from ingest.pipeline import IngestReport

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import math
 from pathlib import Path
 from unittest import mock
@@ -397,19 +398,19 @@ def test_plain_cells_of_every_form_read_as_pandas_reads_them(tmp_path):
         rows[k][col[name]] = text
 
     # a column of integers is read as integers by pandas (-0 is 0; vu_mps, roll_deg, wz_dps
-    # are such columns), any other as floats (-0.0 stays -0.0); signs, exponents, leading and
-    # trailing points, leading zeros; an extra column carried along
+    # are such columns), any other as floats (-0.0 stays -0.0); minus signs, exponents, leading
+    # and trailing points, leading zeros; an extra column carried along
     cell(2, "roll_deg", "-0")
-    cell(3, "vu_mps", "+5")
+    cell(3, "vu_mps", "05")
     cell(4, "wz_dps", "000")
     cell(3, "pitch_deg", "-0.0")
-    cell(5, "pitch_deg", "+3.")
+    cell(5, "pitch_deg", "3.")
     cell(6, "pitch_deg", ".3E+01")
     cell(7, "heading_deg", "3e1")
     cell(8, "fz_mps2", "-.5e-3")
     rows[0].append("count")
     for k in range(1, len(rows)):
-        rows[k].append(["-0", "+5", "007", "12", "-3"][k % 5])
+        rows[k].append(["-0", "5", "007", "12", "-3"][k % 5])
     # a duplicate row (0 and -0 are equal), dropped with a warning naming both lines
     cell(11, "fz_mps2", "0.0")
     rows.insert(12, list(rows[11]))
@@ -442,6 +443,8 @@ def test_plain_cells_of_every_form_read_as_pandas_reads_them(tmp_path):
         lambda r: r.rsplit(",", 1)[0] + ",1e",
         lambda r: r.rsplit(",", 1)[0] + ",-",
         lambda r: r.rsplit(",", 1)[0] + ",99999999999999999999",  # beyond int64
+        lambda r: r.replace(",", ",+", 1),  # pandas reads "+5" as an integer, pyarrow not
+        lambda r: r.rsplit(",", 1)[0] + ",2020-01-01",  # pyarrow would read a date
     ],
 )
 def test_any_other_table_is_left_to_pandas(edit):
@@ -453,6 +456,22 @@ def test_any_other_table_is_left_to_pandas(edit):
     assert _plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is None
     # an aircraft's column (ADS-B): pandas' reading picks the aircraft
     assert _plain_numbers("a,icao24\n1,400123\n", ",", ["a", "icao24"]) is None
+
+
+def test_a_column_turning_from_integers_to_floats_far_down_reads_as_pandas_reads_it():
+    # pyarrow infers a column's type from its first block (1 MB): a later float is an error
+    # of its own, and the table goes to pandas
+    from ingest.telemetry_csv import _plain_numbers
+
+    n = 200_000
+    a = np.arange(n).astype(str)
+    a[-1] = "1.5"
+    text = "a,b\n" + "\n".join(f"{x},{k}" for k, x in enumerate(a)) + "\n"
+    plain = _plain_numbers(text, ",", ["a", "b"])
+    ref = pd.read_csv(io.StringIO(text))
+    if plain is not None:
+        for name in ("a", "b"):
+            assert plain[name].tobytes() == ref[name].to_numpy(dtype=float).tobytes()
 
 
 # ---------------------------------------------------------------------------------------------
