@@ -55,7 +55,7 @@ from recordings import (
 )
 from recordings import blueprint as bp
 from recordings.series import lines, send_rows, send_series, time_columns, utc_clock
-from recordings.tensors import TENSOR_DTYPE, send_tensors
+from recordings.tensors import TENSOR_DTYPE, mat3x3_column, send_tensors
 
 #: two-sided: the bounds are the 2.5 % and 97.5 % chi-square quantiles
 NIS_CONFIDENCE = summary.CONFIDENCE
@@ -612,6 +612,6 @@ def log_attitude(rec: rr.RecordingStream, run: RunResult) -> None:
         rec,
         ATTITUDE_BODY,
         run.t,
-        lambda rows: rr.Transform3D.columns(mat3x3=euler2mat(euler[rows])),
+        lambda rows: rr.Transform3D.columns(mat3x3=mat3x3_column(euler2mat(euler[rows]))),
         9,
     )

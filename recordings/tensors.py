@@ -1,4 +1,4 @@
-"""Tensors per filter step (covariance, correlation) as one Arrow column a chunk.
+"""Tensors per filter step (covariance, correlation, attitude) as one Arrow column a chunk.
 
 Tensors cannot go through ``rr.Tensor.columns`` in rerun 0.41 (it treats the stack as one
 tensor, and a batch of ``TensorData`` is refused), so :func:`tensor_column` builds the very same
@@ -87,6 +87,15 @@ def tensor_column(stack: NDArray, dim_names: Sequence[str]) -> rr.ComponentColum
         fields=list(cell),
     )
     return rr.ComponentColumn(reference.component_descriptor(), ArrowBatch(cells))
+
+
+def mat3x3_column(mats: NDArray) -> pa.Array:
+    """The ``(N, 3, 3)`` matrices ``mats`` as rerun's ``TransformMat3x3`` column, built at once:
+    float32, each matrix by columns, as rerun stores one (its own conversion makes a ``Mat3x3``
+    of each, 25 us apiece here; a test compares the two)."""
+    cell = rr.components.TransformMat3x3Batch([np.eye(3)]).as_arrow_array().type
+    by_columns = np.ascontiguousarray(mats.astype(np.float32).transpose(0, 2, 1))
+    return pa.FixedSizeListArray.from_arrays(by_columns.reshape(-1), type=cell)
 
 
 def send_tensors(

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import rerun as rr
 from numpy.typing import NDArray
 from rerun.chunk import RrdReader
 
@@ -284,6 +285,19 @@ def test_covariance_and_correlation_at_every_step(written):
     sd = np.sqrt(np.einsum("sii->si", run.filt.covariance))
     expected = run.filt.covariance / (sd[:, :, None] * sd[:, None, :])
     np.testing.assert_allclose(corr, expected, rtol=0, atol=1e-6)
+
+
+def test_mat3x3_column_is_what_rerun_makes_of_the_matrices():
+    from fusion.rotation import euler2mat
+
+    euler = np.random.default_rng(SEED).uniform(-3.0, 3.0, (7, 3))
+    mats = euler2mat(euler)  # (7, 3, 3), not symmetric: the order of the elements shows
+    ours = rr.Transform3D.columns(mat3x3=tensors.mat3x3_column(mats))
+    theirs = rr.Transform3D.columns(mat3x3=mats)
+    assert len(ours) == len(theirs)
+    for a, b in zip(ours, theirs, strict=True):
+        assert a.component_descriptor() == b.component_descriptor()
+        assert a.as_arrow_array().equals(b.as_arrow_array())
 
 
 def test_tensor_column_is_what_per_step_logging_writes(tmp_path):
