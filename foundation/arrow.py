@@ -3,7 +3,7 @@
 pyarrow's first conversion of a Python list, and its CSV reader's first table, ask whether
 pandas is installed by importing it: 0.25-0.4 s and 45 MB in a ``replay run`` that uses no
 pandas otherwise (one reusing its MCAP, or reading a table of plain numbers,
-:func:`ingest.telemetry_csv.read_table`). :func:`settle_arrow_without_pandas` lets pyarrow look
+:func:`ingest.csv_table.read_table`). :func:`settle_arrow_without_pandas` lets pyarrow look
 once with pandas out of reach.
 """
 

@@ -69,11 +69,11 @@ COLUMNS = ("time_s", *GYRO, *ACCEL, *GNSS_POS, *GNSS_VEL, *GNSS_SIGMA, *REF_POS,
 
 def read_imu_csv(path: str | Path) -> RawLog:
     """Parse an IMU + GNSS CSV (see the module docstring) into :class:`RawLog`."""
-    from ingest.telemetry_csv import _parse_csv
+    from ingest.csv_table import parse_csv
 
     path = Path(path)
     data = read_bytes(path, "the IMU + GNSS file")
-    df, lines, _ = _parse_csv(path, data)
+    df, lines, _ = parse_csv(path, data)
     header = list(df.columns)
     required = ("time_s", *GYRO, *ACCEL)
     missing = [c for c in required if c not in header]

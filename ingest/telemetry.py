@@ -82,6 +82,7 @@ from ingest.column_map import (
     ColumnMap,
     load_column_map,
 )
+from ingest.csv_table import blank_rows, read_table
 from ingest.telemetry_checks import (
     ANGLE_EPS,
     MAX_RATE_RPS,
@@ -92,7 +93,7 @@ from ingest.telemetry_checks import (
     _check_specific_force,
     _check_units_against_positions,
 )
-from ingest.telemetry_csv import _Reader, blank_rows, read_table
+from ingest.telemetry_csv import _Reader
 
 
 @dataclass
@@ -186,7 +187,7 @@ def read_telemetry(
     aircraft : str, optional
         In a file of several aircraft (``AIRCRAFT_COLUMNS``: several icao24 addresses or
         callsigns), the one to keep (either, case-insensitive); without it such a file is
-        refused with the list of aircraft (:func:`ingest.telemetry_csv.one_aircraft`).
+        refused with the list of aircraft (:func:`ingest.csv_table.one_aircraft`).
 
     Returns
     -------

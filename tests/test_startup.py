@@ -104,7 +104,7 @@ def _run_probe(args: list[str]) -> tuple[list[str], str]:
 def test_runs_from_a_plain_csv_and_reusing_its_mcap_import_no_pandas(
     synthetic_csv, tmp_path
 ) -> None:
-    # a table of plain numbers is read without pandas (ingest.telemetry_csv.read_table: 0.25 s
+    # a table of plain numbers is read without pandas (ingest.csv_table.read_table: 0.25 s
     # of every run from a CSV); pyarrow's first conversion of a list imported pandas in the
     # recording's thread (0.3 s and 45 MB); the run settles pyarrow's look for it without pandas
     flight = tmp_path / "flight.csv"

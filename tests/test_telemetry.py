@@ -361,7 +361,7 @@ def test_property_canonical_round_trip(tmp_path, df):
 
 def read_by_pandas(path: Path, **options) -> Telemetry:
     """:func:`read_telemetry` with every table parsed by pandas (the reference)."""
-    with mock.patch("ingest.telemetry_csv._plain_numbers", return_value=None):
+    with mock.patch("ingest.csv_table.plain_numbers", return_value=None):
         return read_telemetry(path, **options)
 
 
@@ -380,7 +380,7 @@ def assert_same_telemetry(a: Telemetry, b: Telemetry) -> None:
 
 def read_plain(path: Path, **options) -> Telemetry:
     """:func:`read_telemetry` of a table that must be read without pandas."""
-    with mock.patch("ingest.telemetry_csv._pandas_table", side_effect=AssertionError):
+    with mock.patch("ingest.csv_table._pandas_table", side_effect=AssertionError):
         return read_telemetry(path, **options)
 
 
@@ -448,26 +448,26 @@ def test_plain_cells_of_every_form_read_as_pandas_reads_them(tmp_path):
     ],
 )
 def test_any_other_table_is_left_to_pandas(edit):
-    from ingest.telemetry_csv import _plain_numbers
+    from ingest.csv_table import plain_numbers
 
     rows = ["a,b,c", "1,2.5,3", "2,3.5,4", "3,4.5,5"]
-    assert _plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is not None
+    assert plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is not None
     rows[2] = edit(rows[2])
-    assert _plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is None
+    assert plain_numbers("\n".join(rows) + "\n", ",", ["a", "b", "c"]) is None
     # an aircraft's column (ADS-B): pandas' reading picks the aircraft
-    assert _plain_numbers("a,icao24\n1,400123\n", ",", ["a", "icao24"]) is None
+    assert plain_numbers("a,icao24\n1,400123\n", ",", ["a", "icao24"]) is None
 
 
 def test_a_column_turning_from_integers_to_floats_far_down_reads_as_pandas_reads_it():
     # pyarrow infers a column's type from its first block (1 MB): a later float is an error
     # of its own, and the table goes to pandas
-    from ingest.telemetry_csv import _plain_numbers
+    from ingest.csv_table import plain_numbers
 
     n = 200_000
     a = np.arange(n).astype(str)
     a[-1] = "1.5"
     text = "a,b\n" + "\n".join(f"{x},{k}" for k, x in enumerate(a)) + "\n"
-    plain = _plain_numbers(text, ",", ["a", "b"])
+    plain = plain_numbers(text, ",", ["a", "b"])
     ref = pd.read_csv(io.StringIO(text))
     if plain is not None:
         for name in ("a", "b"):
