@@ -143,9 +143,10 @@ def read_table(
     objects) and each row's line; the rows of one aircraft (:func:`one_aircraft`).
 
     A table of plain numbers only (every cell a decimal number, no quotes, no blank line, one
-    aircraft) is read with numpy, as pandas would read it, bit for bit (``tests/test_telemetry``
-    compares them): pandas' import is a quarter of a second of every run from a CSV. Any other
-    table is pandas', with its inference of the cells and its messages."""
+    aircraft) is read by pyarrow (:func:`plain_numbers`), as pandas would read it, bit for bit
+    (``tests/test_telemetry`` compares them): pandas' import is a quarter of a second of every
+    run from a CSV. Any other table is pandas', with its inference of the cells and its
+    messages."""
     text, sep, names = header(path, data)
     plain = None if aircraft is not None else plain_numbers(text, sep, names)
     if plain is not None:
@@ -169,9 +170,10 @@ def read_table(
 def plain_numbers(text: str, sep: str, names: list[str]) -> dict[str, NDArray] | None:
     """The columns of ``text`` when it is a table of plain numbers, else None.
 
-    Parsed by pyarrow's CSV reader (rerun's dependency, loaded by every run; 50 ns a cell on
-    two threads), as pandas reads such a table: a column of integers as integers (``-0`` is 0),
-    any other as correctly rounded floats (pandas' parser rounds them so)."""
+    Parsed by pyarrow's CSV reader (rerun's dependency, loaded by every run; on two threads,
+    0.11 s for a 24 h table of 16 columns), as pandas reads such a table: a column of integers
+    as integers (``-0`` is 0), any other as correctly rounded floats (pandas' parser rounds them
+    so)."""
     import pyarrow as pa
     import pyarrow.csv as pa_csv
 
@@ -198,7 +200,7 @@ def plain_numbers(text: str, sep: str, names: list[str]) -> dict[str, NDArray] |
             return None  # an empty cell or a blank line (nulls), "1-2", a date: pandas decides
         values = column.to_numpy().astype(np.float64)
         if column.type == pa.float64() and np.any(np.abs(values) >= 2.0**63):
-            return None  # perhaps an integer beyond int64, which pandas keeps as text
+            return None  # perhaps an integer beyond int64, which pandas reads otherwise
         columns[name] = values
     return columns
 
