@@ -26,8 +26,8 @@ components, ``gs_mps`` (ground speed), ``track_deg`` (true track) and ``vs_mps``
 up +), or with ``[frame] velocity = "ned"`` the down component ``vd_mps`` instead of ``vu_mps``.
 
 Column maps (``--columns MAP.toml``, or a shipped map): :mod:`ingest.column_map`. The CSV
-table (parsing, columns, cells, rows, time, one aircraft of several):
-:mod:`ingest.telemetry_csv`. The physical plausibility checks of the values read, with their
+table (parsing, one aircraft of several): :mod:`ingest.csv_table`; its columns, cells, rows and
+time: :mod:`ingest.telemetry_csv`. The physical plausibility checks of the values read, with their
 thresholds: :mod:`ingest.telemetry_checks`.
 
 Validation
