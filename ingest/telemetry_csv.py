@@ -289,6 +289,11 @@ class _Reader:
         """Drop the kept rows equal to an earlier kept row in every column of ``used`` (which
         hold no NaN in kept rows: :meth:`drop_incomplete`); 0 and -0 are equal, as in pandas."""
         idx = np.flatnonzero(keep)
+        # equal rows share their time (time_s is always used): no time twice, no duplicate,
+        # told by sorting the times (whole rows sort 10x slower: 0.1 s for a 24 h table)
+        t = self.values("time_s")[idx]
+        if np.unique(t).size == t.size:
+            return keep
         rows = np.column_stack([self.values(c)[idx] for c in used]) + 0.0  # -0 -> 0
         _, first, codes = np.unique(rows, axis=0, return_index=True, return_inverse=True)
         original_pos = first[codes.reshape(-1)]  # the first row equal to each
