@@ -92,7 +92,7 @@ def tensor_column(stack: NDArray, dim_names: Sequence[str]) -> rr.ComponentColum
 def mat3x3_column(mats: NDArray) -> pa.Array:
     """The ``(N, 3, 3)`` matrices ``mats`` as rerun's ``TransformMat3x3`` column, built at once:
     float32, each matrix by columns, as rerun stores one (its own conversion makes a ``Mat3x3``
-    of each, 25 us apiece here; a test compares the two)."""
+    of each, about 4 us apiece: 0.046 s of il96's recording; a test compares the two)."""
     cell = rr.components.TransformMat3x3Batch([np.eye(3)]).as_arrow_array().type
     by_columns = np.ascontiguousarray(mats.astype(np.float32).transpose(0, 2, 1))
     return pa.FixedSizeListArray.from_arrays(by_columns.reshape(-1), type=cell)
