@@ -50,11 +50,11 @@ def header(path: Path, data: bytes) -> tuple[str, str, list[str]]:
     # One line-end convention (classic Mac CR, Windows CRLF), so that pandas, the csv module and
     # the line numbers in messages agree on what a line is.
     text = text.replace("\r\n", "\n").replace("\r", "\n")
-    header = text.split("\n", 1)[0]
+    line = text.split("\n", 1)[0]
     # The delimiter is the candidate found most often in the header (European exports use ';').
-    sep = max((",", ";", "\t"), key=header.count)
-    sep = sep if header.count(sep) else ","
-    names = [n.strip() for n in next(csv.reader([header], delimiter=sep))]
+    sep = max((",", ";", "\t"), key=line.count)
+    sep = sep if line.count(sep) else ","
+    names = [n.strip() for n in next(csv.reader([line], delimiter=sep))]
     if all(_is_number(n) for n in names):
         raise InputError(
             "the first line holds numbers, not column names: the file has no header row.",
